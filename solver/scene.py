@@ -1,0 +1,126 @@
+"""Scene input for the solver: plain numpy arrays in world space (metres).
+
+Radiometric conventions follow Cycles so a bake can be compared with and mixed
+into a Cycles render:
+
+* ``emission`` is emitted *radiance* (W m^-2 sr^-1) and a mesh emits from both
+  sides; a diffuse surface's radiosity is ``B = pi * L``.
+* surfaces reflect on both sides; the "front" of a triangle is the side its
+  normal ``(v1 - v0) x (v2 - v0)`` points to.
+* lights carry Blender's own parameters (power in W, sun strength in W m^-2);
+  ``solver.lights`` converts them exactly as Cycles does.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class SceneError(ValueError):
+    """The input cannot be baked; the message is one line meant for the user."""
+
+
+@dataclass
+class PointLight:
+    position: np.ndarray  # (3,) metres
+    power: np.ndarray  # (3,) W, Blender's colour * power
+    radius: float = 0.0  # metres (Blender's "Radius", soft size)
+
+
+@dataclass
+class SpotLight:
+    position: np.ndarray  # (3,) metres
+    direction: np.ndarray  # (3,) unit vector the spot points along (Blender local -Z)
+    power: np.ndarray  # (3,) W
+    radius: float = 0.0
+    spot_size: float = np.pi / 4  # full cone angle, radians
+    spot_blend: float = 0.15
+
+
+@dataclass
+class SunLight:
+    direction: np.ndarray  # (3,) unit vector the light travels along (Blender local -Z)
+    strength: np.ndarray  # (3,) W m^-2, Blender's colour * strength (irradiance at normal incidence)
+    angle: float = 0.0  # angular diameter, radians
+
+
+@dataclass
+class AreaLight:
+    position: np.ndarray  # (3,) centre, metres
+    axes: np.ndarray  # (3, 3) rows: local x axis, local y axis, emission normal (Blender local -Z), world space
+    power: np.ndarray  # (3,) W
+    shape: str = "SQUARE"  # SQUARE, RECTANGLE, DISK, ELLIPSE
+    size_x: float = 1.0  # metres (world scale applied)
+    size_y: float = 1.0
+
+
+@dataclass
+class Camera:
+    """A detector: Blender's camera model (sensor fit, shift, orthographic)."""
+
+    position: np.ndarray  # (3,) metres
+    rotation: np.ndarray  # (3, 3) world-from-camera; camera looks along -Z, +Y is up
+    resolution: tuple[int, int] = (64, 64)  # pixels (x, y), after the percentage
+    projection: str = "PERSP"  # PERSP or ORTHO
+    lens: float = 50.0  # mm, PERSP only
+    sensor_width: float = 36.0  # mm
+    sensor_height: float = 24.0  # mm
+    sensor_fit: str = "AUTO"  # AUTO, HORIZONTAL, VERTICAL
+    ortho_scale: float = 7.0  # metres, ORTHO only
+    shift_x: float = 0.0  # fraction of the larger image dimension
+    shift_y: float = 0.0
+    pixel_aspect: tuple[float, float] = (1.0, 1.0)
+    clip_start: float = 1e-4
+    weight: float = 1.0  # relative weight of this view among several detectors
+
+
+@dataclass
+class Scene:
+    vertices: np.ndarray  # (V, 3) float64 metres
+    triangles: np.ndarray  # (T, 3) int: indices into vertices
+    reflectance: np.ndarray  # (T, 3) diffuse albedo RGB in [0, 1)
+    emission: np.ndarray  # (T, 3) emitted radiance RGB, W m^-2 sr^-1, both sides
+    lights: list = field(default_factory=list)  # PointLight | SpotLight | SunLight | AreaLight
+    environment: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) world radiance
+    detectors: list = field(default_factory=list)  # Camera
+    triangle_face: np.ndarray | None = None  # (T,) input polygon index of each triangle
+
+    @classmethod
+    def from_polygons(cls, vertices, loop_start, loop_total, loop_vertices, reflectance, emission, **kw):
+        """Fan-triangulate polygons; per-polygon reflectance/emission (P, 3) are spread to triangles."""
+        loop_start = np.asarray(loop_start, dtype=np.int64)
+        loop_total = np.asarray(loop_total, dtype=np.int64)
+        loop_vertices = np.asarray(loop_vertices, dtype=np.int64)
+        ntri = np.maximum(loop_total - 2, 0)
+        face = np.repeat(np.arange(len(loop_total)), ntri)
+        k = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+        base = loop_start[face]
+        tris = np.stack([loop_vertices[base], loop_vertices[base + k + 1], loop_vertices[base + k + 2]], axis=1)
+        return cls(
+            vertices=np.asarray(vertices, dtype=np.float64),
+            triangles=tris,
+            reflectance=np.asarray(reflectance, dtype=np.float64)[face],
+            emission=np.asarray(emission, dtype=np.float64)[face],
+            triangle_face=face,
+            **kw,
+        )
+
+
+@dataclass
+class BakePoints:
+    """Where the bake writes: a surface point, the normal of the side written, and its triangle."""
+
+    positions: np.ndarray  # (P, 3) metres
+    normals: np.ndarray  # (P, 3) unit; the written side (Cycles: the face normal)
+    triangles: np.ndarray  # (P,) int index into Scene.triangles of the face the point lies on
+
+
+@dataclass
+class Settings:
+    use_importance: bool = True  # refine where the detectors look (Smits 92); off: view-independent
+    error_threshold: float = 0.01  # target relative error of the (importance-weighted) solution
+    max_elements: int = 500_000  # element budget; refinement stops there and the report says so
+    time_limit: float = 0.0  # seconds for refinement, 0 = none
+    seed: int = 0  # all sampling is deterministic given the seed
+    threads: int = 2  # ray-casting threads
