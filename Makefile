@@ -1,0 +1,62 @@
+# Radiosity Bake — developer commands. Everything runs in .venv (made by `make venv`).
+#
+#   make test          the whole pytest suite (what .ci/run calls)
+#   make demo          bake a Cornell box, write out/cornell_baked.blend, out/report.json, out/cornell.png
+#   make build         validate the manifest and build dist/radiosity_bake-<ver>-<platform>.zip
+#   make wheels        download the embreex wheels the manifest lists into wheels/
+#   make bench-solver  the solver benchmark
+#   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
+
+PYTHON ?= python3.11
+VENV   ?= .venv
+PY      = $(VENV)/bin/python
+
+BPY_VERSION     = 5.0.1
+BPY42_VERSION   = 4.2.23
+VENV42          = .venv-bpy42
+REQUIREMENTS    = "numpy>=1.26,<2" "embreex==4.4.0.post1" pytest
+
+.PHONY: venv venv-bpy42 wheels build test test-blender test-solver test-bpy42 demo bench-solver clean
+
+venv: $(VENV)/.stamp-bpy-$(BPY_VERSION)
+
+$(VENV)/.stamp-bpy-$(BPY_VERSION):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "bpy==$(BPY_VERSION)" $(REQUIREMENTS)
+	touch $@
+
+venv-bpy42: $(VENV42)/.stamp-bpy-$(BPY42_VERSION)
+
+$(VENV42)/.stamp-bpy-$(BPY42_VERSION):
+	$(PYTHON) -m venv $(VENV42)
+	$(VENV42)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV42)/bin/python -m pip install --quiet "bpy==$(BPY42_VERSION)" $(REQUIREMENTS)
+	touch $@
+
+wheels: venv
+	$(PY) tools/ext.py wheels
+
+build: venv wheels
+	$(PY) tools/ext.py build
+
+test: venv wheels
+	$(PY) -m pytest tests
+
+test-solver: venv
+	$(PY) -m pytest tests --ignore=tests/blender
+
+test-blender: venv wheels
+	$(PY) -m pytest tests/blender
+
+test-bpy42: venv-bpy42 wheels
+	$(VENV42)/bin/python -m pytest tests/blender
+
+demo: venv wheels
+	$(PY) tools/demo.py
+
+bench-solver: venv
+	$(PY) tests/benchmarks/bench_solver.py
+
+clean:
+	rm -rf dist out tests/.cache

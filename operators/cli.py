@@ -1,0 +1,89 @@
+"""``blender -b scene.blend -c radiosity_bake [options]``: a bake without a UI.
+
+Exit status 0 on success; otherwise non-zero and one line on stderr saying why.
+"""
+import argparse
+import sys
+
+import bpy
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="blender -b FILE.blend -c radiosity_bake",
+                                description="Bake radiosity into colour attributes.")
+    p.add_argument("--target", choices=["vertex", "texture"], default="vertex")
+    p.add_argument("--quantity", choices=["combined", "lighting"], default=None)
+    p.add_argument("--no-importance", action="store_true", help="view-independent bake")
+    p.add_argument("--error", type=float, default=None, metavar="E", help="target relative error")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S", help="refinement seconds, 0 = none")
+    p.add_argument("--max-elements", type=int, default=None)
+    p.add_argument("--selection", choices=["selected", "all"], default=None)
+    p.add_argument("--attribute", default=None, help="colour attribute name (default: the scene setting)")
+    p.add_argument("--domain", choices=["point", "corner"], default=None)
+    p.add_argument("--overwrite", action="store_true", help="replace a same-name attribute we did not create")
+    p.add_argument("--report", default=None, metavar="FILE", help="write the run report as JSON")
+    p.add_argument("--output", default=None, metavar="OUT.blend", help="save the baked scene here")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def apply_args(props, args):
+    props.target = "TEXTURE" if args.target == "texture" else "VERTEX_COLORS"
+    if args.quantity:
+        props.quantity = args.quantity.upper()
+    if args.no_importance:
+        props.use_importance = False
+    if args.error is not None:
+        props.error_threshold = args.error
+    if args.time_limit is not None:
+        props.time_limit = args.time_limit
+    if args.max_elements is not None:
+        props.max_elements = args.max_elements
+    if args.selection:
+        props.selection = args.selection.upper()
+    if args.attribute:
+        props.attribute_name = args.attribute
+    if args.domain:
+        props.domain = args.domain.upper()
+    if args.overwrite:
+        props.overwrite = True
+    if args.report is not None:
+        props.report_path = args.report
+
+
+def handler(argv) -> int:
+    from . import job as jobmod
+
+    try:
+        args = parser().parse_args(list(argv))
+    except SystemExit as e:  # argparse already printed the reason
+        return int(e.code or 0) if e.code not in (None, 0) else 0
+    context = bpy.context
+    props = context.scene.radiosity
+    apply_args(props, args)
+
+    def on_event(ev):
+        if args.quiet:
+            return
+        if ev.kind == "WARN":
+            print(f"radiosity_bake: warning: {ev.message}", flush=True)
+        elif ev.kind in ("STATUS", "DONE"):
+            print(f"radiosity_bake: [{ev.fraction * 100:5.1f}%] {ev.stage}: {ev.message}", flush=True)
+
+    try:
+        job = jobmod.prepare(context, props)
+        for w in job.warnings:
+            print(f"radiosity_bake: warning: {w}", flush=True)
+        job.run(on_event=on_event)
+        summary = jobmod.finish(context, props, job)
+        if args.output:
+            bpy.ops.wm.save_as_mainfile(filepath=bpy.path.abspath(args.output), copy=True)
+    except jobmod.BakeError as e:
+        print(f"radiosity_bake: error: {e}", file=sys.stderr, flush=True)
+        return 1
+    except Exception as e:  # a one-line reason, never a traceback as the only output
+        print(f"radiosity_bake: error: {type(e).__name__}: {e}".splitlines()[0], file=sys.stderr, flush=True)
+        return 1
+    print(f"radiosity_bake: baked '{summary['attribute']}' on {summary['objects']} object(s), "
+          f"{summary['points']} points in {summary['seconds']:.2f} s", flush=True)
+    return 0

@@ -1,0 +1,258 @@
+"""Evaluated depsgraph -> solver scene arrays and bake points.
+
+Geometry is taken from ``depsgraph.object_instances`` (modifiers applied; collection,
+particle and geometry-nodes instances included) in world space. Objects with a
+negative-determinant matrix get their triangle winding reversed so the face normal
+stays the one Cycles uses. Bake points follow Cycles' colour-attribute bake: one
+per face corner, at the corner's vertex, with that face's normal.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import materials
+
+GEOMETRY_TYPES = {"MESH", "CURVE", "CURVES", "SURFACE", "META", "FONT"}
+
+
+class ExportError(ValueError):
+    """The scene cannot be exported; one line for the user."""
+
+
+@dataclass
+class BakeTarget:
+    """One mesh object the bake writes to, and where its corners sit among the bake points."""
+
+    object_name: str
+    mesh_name: str
+    start: int  # first bake point (= first face corner)
+    stop: int
+    corner_vertex: np.ndarray  # (L,) int: vertex of each corner, to average the POINT domain
+    num_vertices: int
+
+
+@dataclass
+class Exported:
+    vertices: np.ndarray
+    triangles: np.ndarray
+    triangle_face: np.ndarray
+    reflectance: np.ndarray
+    emission: np.ndarray
+    positions: np.ndarray  # bake points
+    normals: np.ndarray
+    point_triangles: np.ndarray
+    targets: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    objects: int = 0  # objects taking part in transport
+
+
+class _Warn:
+    def __init__(self):
+        self.seen = []
+
+    def __call__(self, msg):
+        if msg not in self.seen:
+            self.seen.append(msg)
+
+
+def render_visible_collections(scene, view_layer):
+    """Collections whose objects render: not hidden from render, not excluded in the view layer."""
+    visible = set()
+
+    def walk(layer_coll):
+        coll = layer_coll.collection
+        if layer_coll.exclude or coll.hide_render:
+            return
+        visible.add(coll.name_full)
+        for child in layer_coll.children:
+            walk(child)
+
+    walk(view_layer.layer_collection)
+    return visible
+
+
+def is_render_visible(obj, visible_collections) -> bool:
+    obj = obj.original
+    if obj.hide_render:
+        return False
+    return any(c.name_full in visible_collections for c in obj.users_collection) or \
+        not obj.users_collection
+
+
+def mesh_arrays(mesh):
+    """World-independent arrays of an (evaluated) mesh via foreach_get."""
+    nv, nl, npoly = len(mesh.vertices), len(mesh.loops), len(mesh.polygons)
+    co = np.empty(nv * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    loop_start = np.empty(npoly, dtype=np.int32)
+    loop_total = np.empty(npoly, dtype=np.int32)
+    mat_index = np.zeros(npoly, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", loop_start)
+    mesh.polygons.foreach_get("loop_total", loop_total)
+    if npoly:
+        mesh.polygons.foreach_get("material_index", mat_index)
+    corner_vert = np.empty(nl, dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", corner_vert)
+    return co.reshape(-1, 3).astype(np.float64), loop_start.astype(np.int64), loop_total.astype(np.int64), \
+        mat_index.astype(np.int64), corner_vert.astype(np.int64)
+
+
+def fan(loop_start, loop_total, flip):
+    """Fan triangles over corners: (T, 3) corner indices, (T,) polygon index.
+
+    Triangle k of a polygon is corners (0, k+1, k+2); flip swaps the last two (mirror).
+    """
+    ntri = np.maximum(loop_total - 2, 0)
+    face = np.repeat(np.arange(len(loop_total)), ntri)
+    k = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    base = loop_start[face]
+    a, b, c = base, base + k + 1, base + k + 2
+    if flip:
+        b, c = c, b
+    return np.stack([a, b, c], axis=1), face
+
+
+def corner_triangle(loop_start, loop_total, tri_first):
+    """Index (into this mesh's fan triangles) of the triangle holding each corner."""
+    poly = np.repeat(np.arange(len(loop_total)), loop_total)
+    j = np.arange(loop_total.sum()) - np.repeat(loop_start, loop_total)
+    return tri_first[poly] + np.clip(j - 1, 0, np.maximum(loop_total[poly] - 3, 0))
+
+
+def _uv_corners(mesh, uv_map):
+    layer = mesh.uv_layers.get(uv_map) if uv_map else None
+    if layer is None:
+        layer = next((l for l in mesh.uv_layers if l.active_render), None) or mesh.uv_layers.active
+    if layer is None:
+        return None
+    uv = np.empty(len(mesh.loops) * 2, dtype=np.float32)
+    layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2).astype(np.float64)
+
+
+def face_surfaces(obj, mesh, mat_index, tri_corners, tri_face, tri_area, npoly, cache, warn):
+    """(npoly, 3) albedo and emission for the faces of one evaluated mesh."""
+    slots = [s.material for s in obj.material_slots] or [None]
+    albedo = np.empty((npoly, 3))
+    emission = np.empty((npoly, 3))
+    mi = np.clip(mat_index, 0, len(slots) - 1)
+    for k, mat in enumerate(slots):
+        faces = np.nonzero(mi == k)[0]
+        if not len(faces):
+            continue
+        key = mat.original.name_full if mat is not None else None
+        if key not in cache:
+            cache[key] = materials.surface_of(mat, warn)
+        surf = cache[key]
+        albedo[faces] = surf.albedo
+        emission[faces] = surf.emission
+        if surf.albedo_image is not None:
+            uv = _uv_corners(mesh, surf.uv_map)
+            if uv is None:
+                warn(f"object '{obj.name}': material '{mat.name}' has an image but the mesh has no UV map")
+                continue
+            sel = np.isin(tri_face, faces)
+            avg = materials.average_image(surf.albedo_image, uv[tri_corners[sel]], tri_area[sel],
+                                          tri_face[sel], npoly)
+            albedo[faces] = avg[faces] * surf.albedo_scale
+    return albedo, emission
+
+
+def export_geometry(depsgraph, scene, view_layer, bake_objects) -> Exported:
+    """All render-visible geometry of the evaluated depsgraph; bake points for ``bake_objects``.
+
+    bake_objects: original mesh objects to bake (their corners become bake points).
+    """
+    warn = _Warn()
+    visible = render_visible_collections(scene, view_layer)
+    bake_names = {o.name_full for o in bake_objects}
+    baked_meshes = {}
+    mat_cache = {}
+    verts, tris, tri_faces, refl, emit = [], [], [], [], []
+    pos, nrm, ptri = [], [], []
+    targets = []
+    nvert = ntri = nface = npoint = 0
+    nobjects = 0
+
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type not in GEOMETRY_TYPES:
+            continue
+        if inst.is_instance:
+            parent = inst.parent
+            if parent is not None and not is_render_visible(parent, visible):
+                continue
+            if obj.original.hide_render:
+                continue
+        elif not is_render_visible(obj, visible):
+            continue
+        to_clear = obj.type != "MESH"
+        mesh = obj.to_mesh() if to_clear else obj.data
+        if mesh is None:
+            continue
+        try:
+            co, loop_start, loop_total, mat_index, corner_vert = mesh_arrays(mesh)
+            if not len(loop_start):
+                continue
+            m = np.array(inst.matrix_world, dtype=np.float64)
+            world = co @ m[:3, :3].T + m[:3, 3]
+            flip = np.linalg.det(m[:3, :3]) < 0
+            tri_c, tri_face = fan(loop_start, loop_total, flip)
+            tri_v = corner_vert[tri_c]
+            p = world[tri_v]
+            cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+            tri_area = 0.5 * np.linalg.norm(cross, axis=1)
+            npoly = len(loop_start)
+            albedo, emission = face_surfaces(obj, mesh, mat_index, tri_c, tri_face, tri_area, npoly,
+                                             mat_cache, warn)
+            nobjects += 1
+
+            if not inst.is_instance and obj.original.name_full in bake_names:
+                orig = obj.original
+                key = orig.data.name_full
+                if key in baked_meshes:
+                    warn(f"object '{orig.name}' shares mesh '{orig.data.name}' with '{baked_meshes[key]}'; "
+                         f"baked once")
+                elif len(orig.data.loops) != len(mesh.loops) or len(orig.data.vertices) != len(mesh.vertices):
+                    warn(f"object '{orig.name}': modifiers change its topology, so it cannot be baked "
+                         f"(it still takes part in lighting); apply them first")
+                else:
+                    baked_meshes[key] = orig.name
+                    # Face normal of each polygon: the sum of its fan triangles' area vectors.
+                    fn = np.zeros((npoly, 3))
+                    np.add.at(fn, tri_face, cross)
+                    ln = np.linalg.norm(fn, axis=1)
+                    fn = np.where(ln[:, None] > 0, fn / np.maximum(ln, 1e-300)[:, None], [0.0, 0.0, 1.0])
+                    ntri_poly = np.maximum(loop_total - 2, 0)
+                    tri_first = np.cumsum(ntri_poly) - ntri_poly
+                    corner_poly = np.repeat(np.arange(npoly), loop_total)
+                    nl = len(corner_vert)
+                    pos.append(world[corner_vert])
+                    nrm.append(fn[corner_poly])
+                    ptri.append(ntri + corner_triangle(loop_start, loop_total, tri_first))
+                    targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + nl,
+                                              corner_vert.copy(), len(mesh.vertices)))
+                    npoint += nl
+
+            verts.append(world)
+            tris.append(nvert + tri_v)
+            tri_faces.append(nface + tri_face)
+            refl.append(albedo[tri_face])
+            emit.append(emission[tri_face])
+            nvert += len(world)
+            ntri += len(tri_v)
+            nface += npoly
+        finally:
+            if to_clear:
+                obj.to_mesh_clear()
+
+    def cat(parts, shape, dtype=np.float64):
+        return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype=dtype)
+
+    return Exported(
+        vertices=cat(verts, (0, 3)), triangles=cat(tris, (0, 3), np.int64),
+        triangle_face=cat(tri_faces, (0,), np.int64), reflectance=cat(refl, (0, 3)),
+        emission=cat(emit, (0, 3)), positions=cat(pos, (0, 3)), normals=cat(nrm, (0, 3)),
+        point_triangles=cat(ptri, (0,), np.int64), targets=targets, warnings=warn.seen, objects=nobjects)

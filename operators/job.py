@@ -1,0 +1,247 @@
+"""One bake from start to end, shared by the operator (modal and synchronous) and the CLI.
+
+    job = prepare(context, scene.radiosity)   # main thread: export, checks; nothing written
+    job.run() / job.start() + job.poll()      # the solver, here or in a worker thread (never touches bpy)
+    summary = finish(context, scene.radiosity, job)   # main thread: writes, only after success
+
+A failed or cancelled job writes nothing, so the scene stays exactly as it was.
+"""
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+import traceback
+
+import numpy as np
+
+from . import detector, export, lights, writers
+
+
+class BakeError(Exception):
+    """The bake cannot run or did not succeed; one line for the user."""
+
+
+def bake_objects(context, props):
+    view_layer = context.view_layer
+    scene = context.scene
+    visible = export.render_visible_collections(scene, view_layer)
+    meshes = [o for o in view_layer.objects if o.type == "MESH" and export.is_render_visible(o, visible)]
+    if props.selection == "SELECTED":
+        chosen = [o for o in meshes if o.select_get(view_layer=view_layer)]
+        if chosen:
+            return chosen
+    return meshes
+
+
+class BakeJob:
+    def __init__(self, scene, points, settings, exported, warnings, info):
+        self.scene = scene
+        self.points = points
+        self.settings = settings
+        self.targets = exported.targets
+        self.warnings = list(warnings)  # export-time warnings, then solver WARN events
+        self.info = info
+        self.events = queue.Queue()
+        self.result = None
+        self.error = None
+        self.cancelled = False
+        self.seconds = 0.0
+        self._token = None
+        self._thread = None
+        self._done = threading.Event()
+
+    # -- running ---------------------------------------------------------------------------------
+    def run(self, on_event=None):
+        """Solve in this thread; afterwards exactly one of result / error / cancelled is set."""
+        from ..solver import CancelToken, Cancelled, SceneError, bake
+
+        if self._token is None:
+            self._token = CancelToken()
+
+        def on(ev):
+            self.events.put(ev)
+            if ev.kind == "WARN" and ev.message not in self.warnings:
+                self.warnings.append(ev.message)
+            if on_event is not None:
+                on_event(ev)
+
+        t0 = time.perf_counter()
+        try:
+            result = bake(self.scene, self.points, self.settings, on_event=on, cancel=self._token)
+            values = np.asarray(result.combined if self.info["quantity"] == "COMBINED" else result.lighting)
+            if values.shape != (len(self.points.positions), 3) or not np.all(np.isfinite(values)):
+                raise BakeError(f"solver returned {values.shape} values with non-finite entries; nothing written")
+            self.result = result
+        except Cancelled:
+            self.cancelled = True
+        except (SceneError, BakeError) as e:
+            self.error = str(e).splitlines()[0] if str(e) else type(e).__name__
+        except Exception as e:  # a solver bug must not take Blender down; keep the traceback for the console
+            traceback.print_exc()
+            self.error = f"solver failed: {type(e).__name__}: {e}".splitlines()[0]
+        finally:
+            self.seconds = time.perf_counter() - t0
+            self._done.set()
+
+    def start(self):
+        """Solve in a worker thread; poll() / done from the main thread."""
+        from ..solver import CancelToken
+
+        self._token = CancelToken()
+        self._thread = threading.Thread(target=self.run, name="radiosity-bake", daemon=True)
+        self._thread.start()
+
+    def cancel(self):
+        if self._token is not None:
+            self._token.cancel()
+
+    @property
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    def wait(self, timeout=None) -> bool:
+        return self._done.wait(timeout)
+
+    def poll(self):
+        """Events that arrived since the last call."""
+        out = []
+        while True:
+            try:
+                out.append(self.events.get_nowait())
+            except queue.Empty:
+                return out
+
+
+def prepare(context, props) -> BakeJob:
+    """Export the scene and check everything that can be checked before solving; writes nothing."""
+    from .. import solver
+
+    if props.target == "TEXTURE":
+        raise BakeError("baking to textures is not supported yet; set Target to Color Attribute")
+    if context.mode not in ("OBJECT", "PAINT_VERTEX"):
+        raise BakeError("switch to Object Mode before baking")
+    name = props.attribute_name.strip()
+    if not name:
+        raise BakeError("the attribute name is empty")
+
+    warnings = []
+
+    def warn(msg):
+        if msg not in warnings:
+            warnings.append(msg)
+
+    objs = bake_objects(context, props)
+    if not objs:
+        raise BakeError("no render-visible mesh to bake")
+    for o in objs:
+        msg = writers.conflict(o.data, name, props.overwrite)
+        if msg:
+            raise BakeError(msg)
+
+    cameras = []
+    use_importance = props.use_importance
+    if use_importance:
+        cameras = detector.export_detectors(context, props, warn)
+        if not cameras:
+            warn("no camera: importance is off, the bake is view-independent")
+            use_importance = False
+
+    depsgraph = context.evaluated_depsgraph_get()
+    ex = export.export_geometry(depsgraph, context.scene, context.view_layer, objs)
+    for w in ex.warnings:
+        warn(w)
+    if not ex.targets:
+        raise BakeError("none of the meshes to bake can be baked: " + "; ".join(ex.warnings[-1:]))
+    light_list = lights.export_lights(depsgraph, context.scene, context.view_layer, warn)
+    environment = lights.export_world(context.scene, warn)
+
+    emits = (ex.emission.max(initial=0.0) > 0 or environment.max() > 0 or
+             any(np.max(getattr(l, "power", getattr(l, "strength", 0.0))) > 0 for l in light_list))
+    if not emits:
+        raise BakeError("nothing emits light: no emissive material, light or world colour")
+
+    scene = solver.Scene(vertices=ex.vertices, triangles=ex.triangles, reflectance=ex.reflectance,
+                         emission=ex.emission, lights=light_list, environment=environment,
+                         detectors=cameras, triangle_face=ex.triangle_face)
+    points = solver.BakePoints(positions=ex.positions, normals=ex.normals, triangles=ex.point_triangles)
+    settings = solver.Settings(use_importance=use_importance, error_threshold=float(props.error_threshold),
+                               max_elements=int(props.max_elements), time_limit=float(props.time_limit))
+    info = {
+        "quantity": props.quantity, "attribute": name, "domain": props.domain,
+        "objects": [t.object_name for t in ex.targets], "points": int(len(ex.positions)),
+        "triangles": int(len(ex.triangles)), "lights": len(light_list), "cameras": len(cameras),
+        "use_importance": use_importance,
+    }
+    return BakeJob(scene, points, settings, ex, warnings, info)
+
+
+def _find(report, *names):
+    """First of ``names`` in the report or its 'totals' section."""
+    for section in (report, report.get("totals", {}) if isinstance(report, dict) else {}):
+        if isinstance(section, dict):
+            for n in names:
+                if n in section:
+                    return section[n]
+    return None
+
+
+def summarize(job) -> dict:
+    """The figures the panel shows, from the solver's report."""
+    rep = job.result.report if job.result is not None else {}
+    skipped = _find(rep, "skipped")
+    if isinstance(skipped, dict):
+        skipped = [f"{k}: {v}" for k, v in skipped.items()]
+    resp = _find(rep, "detector_response")
+    if isinstance(resp, dict):
+        resp = [resp.get(k) for k in ("E_psi", "R_B")] if {"E_psi", "R_B"} <= set(resp) else list(resp.values())[:2]
+    return {
+        "seconds": round(job.seconds, 3),
+        "elements": _find(rep, "elements"),
+        "links": _find(rep, "links"),
+        "rays": _find(rep, "rays", "rays_cast"),
+        "error": _find(rep, "estimated_error", "error"),
+        "detector_response": resp,
+        "skipped": skipped or [],
+        "warnings": list(job.warnings),
+        "objects": len(job.targets),
+        "points": job.info["points"],
+        "quantity": job.info["quantity"],
+        "attribute": job.info["attribute"],
+        "use_importance": job.info["use_importance"],
+    }
+
+
+def finish(context, props, job) -> dict:
+    """Write the solved values (main thread). Raises BakeError, writing nothing, if the job did not succeed."""
+    import bpy
+
+    if job.cancelled:
+        raise BakeError("bake cancelled; the scene is unchanged")
+    if job.error is not None:
+        raise BakeError(job.error)
+    values = np.asarray(job.result.combined if job.info["quantity"] == "COMBINED" else job.result.lighting)
+    summary = summarize(job)
+    report_path = bpy.path.abspath(props.report_path) if props.report_path else ""
+    if report_path:
+        with open(report_path, "w") as f:
+            json.dump({"summary": summary, "export": job.info, "solver": job.result.report}, f, indent=1,
+                      default=_json_default)
+    for t in job.targets:
+        obj = bpy.data.objects.get(t.object_name)
+        if obj is None or obj.type != "MESH" or len(obj.data.loops) != t.stop - t.start:
+            summary["warnings"].append(f"object '{t.object_name}' changed during the bake; not written")
+            continue
+        vals = writers.to_domain(values[t.start:t.stop], t.corner_vertex, t.num_vertices, job.info["domain"])
+        writers.write_color_attribute(obj.data, job.info["attribute"], job.info["domain"], vals)
+    props.last_report = json.dumps(summary, default=_json_default)
+    return summary
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)

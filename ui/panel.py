@@ -1,0 +1,93 @@
+"""Properties editor > Render > Radiosity Bake."""
+import json
+
+import bpy
+
+
+class RENDER_PT_radiosity_bake(bpy.types.Panel):
+    bl_label = "Radiosity Bake"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        s = context.scene.radiosity
+
+        col = layout.column()
+        col.prop(s, "target")
+        col.prop(s, "quantity")
+        col.prop(s, "selection")
+        if s.target == "VERTEX_COLORS":
+            col.prop(s, "attribute_name")
+            col.prop(s, "domain")
+            col.prop(s, "overwrite")
+
+        col = layout.column(heading="Camera")
+        col.prop(s, "use_importance")
+        sub = col.column()
+        sub.active = s.use_importance
+        sub.prop(s, "camera_source")
+        if s.camera_source == "COLLECTION":
+            sub.prop(s, "camera_collection")
+        sub.prop(s, "use_camera_frames")
+        if s.use_camera_frames:
+            row = sub.column(align=True)
+            row.prop(s, "camera_frame_start")
+            row.prop(s, "camera_frame_end")
+            row.prop(s, "camera_frame_step")
+
+        col = layout.column(heading="Quality")
+        col.prop(s, "error_threshold")
+        col.prop(s, "max_elements")
+        col.prop(s, "time_limit")
+        col.prop(s, "report_path")
+
+        layout.operator("radiosity.bake", icon="RENDER_STILL")
+
+        if s.last_report:
+            draw_report(layout.box(), s.last_report)
+
+
+def draw_report(box, text):
+    try:
+        r = json.loads(text)
+    except ValueError:
+        return
+    box.label(text="Last bake", icon="INFO")
+    col = box.column(align=True)
+
+    def row(label, value):
+        if value is not None:
+            split = col.split(factor=0.45)
+            split.label(text=label)
+            split.label(text=str(value))
+
+    row("Time", f"{r['seconds']:.2f} s" if r.get("seconds") is not None else None)
+    row("Elements", _count(r.get("elements")))
+    row("Links", _count(r.get("links")))
+    row("Rays", _count(r.get("rays")))
+    row("Estimated error", f"{r['error']:.3g}" if isinstance(r.get("error"), (int, float)) else None)
+    resp = r.get("detector_response")
+    if isinstance(resp, (list, tuple)) and len(resp) == 2:
+        row("Detector response", f"{resp[0]:.4g} / {resp[1]:.4g}")
+    row("Baked", f"{r.get('objects', 0)} objects, {_count(r.get('points'))} points")
+    for item in r.get("skipped", []) or []:
+        col.label(text=f"Skipped: {item}", icon="FORWARD")
+    for item in r.get("warnings", []) or []:
+        col.label(text=item, icon="ERROR")
+
+
+def _count(n):
+    return None if n is None else f"{n:,}"
+
+
+def register():
+    bpy.utils.register_class(RENDER_PT_radiosity_bake)
+
+
+def unregister():
+    bpy.utils.unregister_class(RENDER_PT_radiosity_bake)

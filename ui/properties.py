@@ -1,0 +1,69 @@
+"""Bake settings, stored per scene at ``scene.radiosity``."""
+import bpy
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
+
+
+class RadiositySettings(bpy.types.PropertyGroup):
+    target: EnumProperty(
+        name="Target",
+        items=[("VERTEX_COLORS", "Color Attribute", "Write a FLOAT_COLOR attribute on each baked mesh"),
+               ("TEXTURE", "Texture", "Write an image through the UVs (not supported yet)")],
+        default="VERTEX_COLORS")
+    quantity: EnumProperty(
+        name="Quantity",
+        items=[("COMBINED", "Combined",
+                "Outgoing radiance including emission, as Cycles' Combined bake of a diffuse scene"),
+               ("LIGHTING", "Lighting",
+                "Irradiance / pi, as Cycles' Diffuse bake with Direct + Indirect and no Color")],
+        default="COMBINED")
+    selection: EnumProperty(
+        name="Bake",
+        items=[("SELECTED", "Selected", "Bake the selected meshes (all visible meshes when none is selected)"),
+               ("ALL", "All", "Bake every render-visible mesh")],
+        default="SELECTED")
+    use_importance: BoolProperty(
+        name="Importance", default=True,
+        description="Refine where the camera looks (Smits' importance); off: view-independent bake")
+    camera_source: EnumProperty(
+        name="Views",
+        items=[("SCENE", "Scene Camera", "The scene's active camera"),
+               ("COLLECTION", "Collection", "Every camera in a collection, merged into one importance")],
+        default="SCENE")
+    camera_collection: PointerProperty(name="Cameras", type=bpy.types.Collection,
+                                       description="Collection whose cameras are the views")
+    use_camera_frames: BoolProperty(name="Animation Frames", default=False,
+                                    description="Use the cameras at several frames of the animation")
+    camera_frame_start: IntProperty(name="Start", default=1)
+    camera_frame_end: IntProperty(name="End", default=250)
+    camera_frame_step: IntProperty(name="Step", default=25, min=1)
+    error_threshold: FloatProperty(
+        name="Error", default=0.01, min=1e-6, max=1.0, precision=4,
+        description="Target relative error of the (importance-weighted) solution")
+    max_elements: IntProperty(name="Max Elements", default=500_000, min=1,
+                              description="Element budget; refinement stops there")
+    time_limit: FloatProperty(name="Time Limit", default=0.0, min=0.0, unit="TIME_ABSOLUTE",
+                              description="Seconds for refinement, 0 = no limit")
+    attribute_name: StringProperty(name="Attribute", default="Radiosity",
+                                   description="Name of the colour attribute written")
+    domain: EnumProperty(
+        name="Domain",
+        items=[("POINT", "Vertex", "One colour per vertex: the mean of its face corners (as Cycles)"),
+               ("CORNER", "Face Corner", "One colour per face corner")],
+        default="POINT")
+    overwrite: BoolProperty(name="Overwrite", default=False,
+                            description="Replace an attribute of the same name this add-on did not create")
+    report_path: StringProperty(name="Report", default="", subtype="FILE_PATH",
+                                description="Optional JSON file for the run report")
+    last_report: StringProperty(name="Last Report", default="", options={"HIDDEN"},
+                                description="JSON summary of the last bake (shown in the panel)")
+
+
+def register():
+    bpy.utils.register_class(RadiositySettings)
+    bpy.types.Scene.radiosity = PointerProperty(type=RadiositySettings)
+
+
+def unregister():
+    del bpy.types.Scene.radiosity
+    bpy.utils.unregister_class(RadiositySettings)
