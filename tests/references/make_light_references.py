@@ -580,7 +580,6 @@ def experiments(samples=4096, seed=11):
         kg.update(direction=(np.array(dd) / np.linalg.norm(dd)).tolist(), axes=frame_from_direction(dd).T.tolist())
         r, P, N = run(kg, combined=False)
         compare(f"area {shape} low/grazing", r["lighting"], model_rgb(kg, P, N))
-        kt = dict(kg, power=kg["power"] * 2)  # alternative: two-sided emission would not change this
     print("== mesh emitter: both sides, emission strength = radiance")
     km = dict(cases()[8])
     r1, P, N = run(km)
@@ -603,6 +602,50 @@ def experiments(samples=4096, seed=11):
     compare("combined / lighting", r["combined"], ALBEDO * r["lighting"])
 
 
+def experiments_alternatives(samples=4096, seed=13):
+    """Second batch: alternatives that the first batch could not exclude cleanly."""
+    print("== spot r=0: smoothstep in cosine space vs in angle")
+    ks = dict(cases()[1], radius=0.0)
+    r = run_case(ks, samples, seed, combined=False)
+    P, N = r["positions"], r["normals"]
+    a = P - np.asarray(ks["position"])
+    dist = np.linalg.norm(a, axis=1)
+    a /= dist[:, None]
+    cphi = a @ np.asarray(ks["direction"])
+    base = ks["power"] / (4 * np.pi) * np.maximum(0, np.einsum("ij,ij->i", -a, N)) / dist**2 / np.pi
+    half = ks["spot_size"] / 2
+    ch = math.cos(half)
+    zone = (cphi > ch) & (cphi < ch + (1 - ch) * ks["spot_blend"])
+    ang = np.arccos(np.clip(cphi, -1, 1))
+    col = np.asarray(ks["color"])[None, :]
+    for label, att in (("cos-space smoothstep (model)", spot_atten(ks, a)),
+                       ("angle-space smoothstep", smoothstep((half - ang) / (half * ks["spot_blend"]))),
+                       ("linear in cos", np.clip((cphi - ch) / ((1 - ch) * ks["spot_blend"]), 0, 1))):
+        compare("spot r=0 " + label, r["lighting"], (base * att)[:, None] * col)
+        compare("  blend zone only", r["lighting"][zone], (base * att)[zone][:, None] * col, floor_frac=0.0)
+
+    print("== area facing away from the plane (tilted): one-sided vs two-sided")
+    ka = dict(cases()[3])
+    d = -np.asarray(ka["direction"])
+    kb = dict(ka, direction=d.tolist(), axes=frame_from_direction(d).T.tolist())
+    r = run_case(kb, samples, seed, combined=False)
+    P, N = r["positions"], r["normals"]
+    ax = np.asarray(kb["axes"])
+    L = kb["power"] / (np.pi * kb["size_x"] ** 2)
+    one = L * area_irradiance(P, N, np.asarray(kb["position"]), ax[0], ax[1], kb["size_x"], kb["size_x"], False,
+                              one_sided_normal=np.asarray(kb["direction"]))
+    two = L * area_irradiance(P, N, np.asarray(kb["position"]), ax[0], ax[1], kb["size_x"], kb["size_x"], False, None)
+    print(f"  max lighting {r['lighting'].max():.4e}; one-sided model max {one.max() / np.pi:.4e}, two-sided {two.max() / np.pi:.4e}")
+    compare("area away: one-sided model", r["lighting"], (one / np.pi)[:, None] * np.asarray(kb["color"]))
+    compare("area away: two-sided model", r["lighting"], (two / np.pi)[:, None] * np.asarray(kb["color"]))
+    print("== area square: L = P/(pi A) vs P/A, P/(4A)")
+    ka = dict(cases()[3])
+    r = run_case(ka, samples, seed, combined=False)
+    m = model_rgb(ka, r["positions"], r["normals"])
+    for label, f in (("P/(pi A) (model)", 1.0), ("P/A", np.pi), ("P/(4A)", np.pi / 4)):
+        compare("area " + label, r["lighting"], m * f)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=4096)
@@ -613,6 +656,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.experiments:
         experiments(args.samples)
+        experiments_alternatives(args.samples)
         return
     for k in cases():
         if args.only and k["name"] not in args.only:
