@@ -1,0 +1,324 @@
+"""The whole run: validate, detectors, first shot, link, refine/solve, final gather, report."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import lights as lightmod
+from .detector import trace_detectors
+from .events import Reporter
+from .gather import gather_irradiance
+from .hierarchy import QUAD_BARY, Hierarchy
+from .linking import initial_links, link_errors, refine
+from .report import RunReport
+from .scene import BakePoints, Scene, SceneError, Settings
+from .solve import Transport, solve_importance, solve_radiosity
+from .visibility import RayCaster
+
+MAX_REFLECTANCE = 0.999
+ELEMENT_LIGHT_SAMPLES = 16
+POINT_LIGHT_SAMPLES = 64
+MAX_ROUNDS = 12
+ESCAPE_RAYS = 16
+CLOSURE_LIMIT = 1.25  # most a row of form factors is scaled up by
+
+
+@dataclass
+class BakeResult:
+    combined: np.ndarray  # (P, 3) outgoing radiance, emission included
+    lighting: np.ndarray  # (P, 3) irradiance / pi
+    report: dict
+    hierarchy: Hierarchy | None = None
+
+
+def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
+    """(n,) factor on each leaf patch's reflectance that makes its form factors sum to 1 - escape.
+
+    Quadrature and visibility sampling leave row sums a little off; at rho = 0.999 an
+    excess of 1e-3 would double B. Scaling the diagonal of the symmetric system (not
+    the links) keeps it symmetric and guarantees rho * sum(F) < 1.
+    """
+    rows = t.push(t.gather(np.ones(t.n)))
+    target = np.clip(1.0 - escape, 0.0, 1.0)
+    ratio = np.where(rows > 1e-12, target / np.maximum(rows, 1e-12), 1.0)
+    return np.clip(ratio, 0.0, CLOSURE_LIMIT)
+
+
+def _validate_settings(s: Settings):
+    if not (np.isfinite(s.error_threshold) and s.error_threshold > 0):
+        raise SceneError(f"error_threshold must be > 0 (got {s.error_threshold})")
+    if int(s.max_elements) < 1:
+        raise SceneError(f"max_elements must be >= 1 (got {s.max_elements})")
+    if not (np.isfinite(s.time_limit) and s.time_limit >= 0):
+        raise SceneError(f"time_limit must be >= 0 seconds (got {s.time_limit})")
+
+
+def _clean_scene(scene: Scene, rep: Reporter):
+    """Finite, non-degenerate triangles; reflectance in [0, 0.999]; emission >= 0."""
+    v = np.asarray(scene.vertices, dtype=np.float64).reshape(-1, 3)
+    tris = np.asarray(scene.triangles, dtype=np.int64).reshape(-1, 3)
+    if len(tris) and (tris.min() < 0 or tris.max() >= len(v)):
+        raise SceneError("triangle indices out of range")
+    rho = np.nan_to_num(np.asarray(scene.reflectance, dtype=np.float64).reshape(-1, 3), nan=0.0)
+    emit = np.nan_to_num(np.asarray(scene.emission, dtype=np.float64).reshape(-1, 3), nan=0.0, posinf=0.0)
+    finite = np.isfinite(v[tris]).all(axis=(1, 2)) if len(tris) else np.zeros(0, bool)
+    if (~finite).any():
+        rep.warn("export", f"{int((~finite).sum())} triangles with NaN/inf coordinates ignored")
+    t = np.where(finite[:, None, None], v[tris], 0.0)
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    extent = np.linalg.norm(np.ptp(t[finite].reshape(-1, 3), axis=0)) if finite.any() else 0.0
+    usable = finite & (area > (1e-14 * extent) ** 2) & (area > 0)
+    if (finite & ~usable).any():
+        rep.warn("export", f"{int((finite & ~usable).sum())} zero-area triangles take no part in transport")
+    if (rho >= 1).any():
+        rep.warn("export", f"reflectance >= 1 on {int((rho >= 1).any(1).sum())} triangles clamped to {MAX_REFLECTANCE}")
+    if (rho < 0).any() or (emit < 0).any():
+        rep.warn("export", "negative reflectance or emission set to 0")
+    rho = np.clip(rho, 0.0, MAX_REFLECTANCE)
+    emit = np.maximum(emit, 0.0)
+    return v, tris, rho, emit, usable
+
+
+def _emits(emit, usable, lights, env):
+    powered = [lt for lt in lights if np.max(getattr(lt, "power", getattr(lt, "strength", 0))) > 0]
+    return (emit[usable].max(initial=0) > 0) or bool(powered) or np.max(env) > 0, powered
+
+
+def _grey(rho, emit, lights, env):
+    cols = [rho, emit, np.asarray(env, dtype=np.float64)[None]]
+    cols += [np.asarray(getattr(lt, "power", getattr(lt, "strength", np.zeros(3))), dtype=np.float64)[None] for lt in lights]
+    return all(np.allclose(c[:, 0:1], c, rtol=1e-12, atol=0) for c in cols)
+
+
+def _points_bary(points: BakePoints, v, tris):
+    t = v[tris[points.triangles]]
+    e0, e1 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    d = points.positions - t[:, 0]
+    g00, g01, g11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d0, d1 = (d * e0).sum(1), (d * e1).sum(1)
+    det = np.maximum(g00 * g11 - g01 * g01, 1e-300)
+    b1 = (g11 * d0 - g01 * d1) / det
+    b2 = (g00 * d1 - g01 * d0) / det
+    b = np.stack([1 - b1 - b2, b1, b2], 1)
+    return np.clip(b, 0, 1) / np.maximum(np.clip(b, 0, 1).sum(1, keepdims=True), 1e-300)
+
+
+def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_event=None, cancel=None) -> BakeResult:
+    settings = settings or Settings()
+    rep = Reporter(on_event, cancel)
+    report = RunReport(settings)
+    _validate_settings(settings)
+    rep.status("export", "checking the scene", 0.0)
+    v, tris_all, rho_all, emit_all, usable = _clean_scene(scene, rep)
+    env = np.maximum(np.nan_to_num(np.asarray(scene.environment, dtype=np.float64)), 0.0)
+    emits, lights = _emits(emit_all, usable, scene.lights, env)
+    if not emits:
+        raise SceneError("nothing emits light: no emissive faces, no powered lights and a black world")
+    kept = np.flatnonzero(usable)
+    if len(kept) == 0:
+        raise SceneError("the scene has no usable faces")
+    to_kept = np.full(len(tris_all), -1)
+    to_kept[kept] = np.arange(len(kept))
+    tris, rho_t, emit_t = tris_all[kept], rho_all[kept], emit_all[kept]
+    channels = 1 if _grey(rho_t, emit_t, lights, env) else 3
+    if channels == 1:
+        report.skip("colour", "grey scene: one channel solved instead of three")
+    rho_c, emit_c = rho_t[:, :channels], emit_t[:, :channels]
+    rng = np.random.default_rng(settings.seed)
+    caster = RayCaster(v, tris, settings.threads)
+    h = Hierarchy(v[tris])
+    total_area = float(h.area.sum())
+    have_direct = bool(lights) or env.max() > 0
+    if not lights:
+        report.skip("lights", "no powered lights: no light pass")
+    if env.max() <= 0:
+        report.skip("environment", "black world: no environment rays")
+    try:
+        # detectors -> importance
+        hits = None
+        if settings.use_importance:
+            if scene.detectors:
+                rep.status("detector", "tracing camera rays", 0.02)
+                hits = trace_detectors(scene.detectors, caster, v, tris)
+                report.detector_rays = int(sum(1 for _ in scene.detectors))
+                if len(hits.weight) == 0:
+                    rep.warn("detector", "no camera sees any surface: baking view-independently")
+                    hits = None
+            else:
+                rep.warn("detector", "no camera: baking view-independently (importance off)")
+        if hits is None:
+            report.skip("importance", "view-independent bake (importance off or no camera)")
+            report.importance = False
+        else:
+            report.importance = True
+
+        # first shot from lights and the world, per element side
+        def element_direct(ids):
+            out = np.zeros((len(ids), 2, channels))
+            if not have_direct or len(ids) == 0:
+                return out
+            q = len(QUAD_BARY)
+            pts = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[ids]).reshape(-1, 3)
+            for side, sign in ((0, 1.0), (1, -1.0)):
+                nrm = np.repeat(h.normal[ids] * sign, q, 0)
+                e = lightmod.direct_irradiance(pts, nrm, lights, env, caster, rng, ELEMENT_LIGHT_SAMPLES, rep)
+                out[:, side] = e.reshape(len(ids), q, 3).mean(axis=1)[:, :channels]
+            return out
+
+        def element_escape(ids):
+            """(n, 2) share of each side's cosine-weighted hemisphere that leaves the scene."""
+            out = np.zeros((len(ids), 2))
+            q = len(QUAD_BARY)
+            pts = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[ids]).reshape(-1, 3)
+            for side, sign in ((0, 1.0), (1, -1.0)):
+                nrm = np.repeat(h.normal[ids] * sign, q, 0)
+                e = lightmod.direct_irradiance(pts, nrm, [], np.full(3, 1 / np.pi), caster, rng, ESCAPE_RAYS, rep)
+                out[:, side] = e[:, 0].reshape(len(ids), q).mean(axis=1)
+            return out
+
+        rep.status("direct", "first shot from lights and world", 0.05)
+        direct = element_direct(np.arange(len(h)))
+        escape = element_escape(np.arange(len(h)))
+        rep.status("link", f"linking {h.n_roots} input faces", 0.1)
+        links = initial_links(h, caster, rng, rep,
+                              lambda f: rep.progress("link", 0.1 + 0.2 * f))
+        report.add_stage("link")
+
+        t0 = time.perf_counter()
+        eps = None
+        budget_hit = False
+        for rnd in range(MAX_ROUNDS + 1):
+            t = Transport(h, links)
+            leaves = t.leaves
+            root = h.root[leaves]
+            rho = np.repeat(rho_c[root], 2, axis=0)
+            emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
+            rho = rho * _closure(t, escape[leaves].reshape(-1))[:, None]
+            b, stats_b = solve_radiosity(t, rho, emitted)
+            if hits is not None:
+                pos = np.full(len(h), -1)
+                pos[leaves] = np.arange(len(leaves))
+                where = 2 * pos[h.locate(hits.triangle, hits.bary)] + hits.side
+                r = np.bincount(where, weights=hits.weight, minlength=t.n)
+                psi, stats_p = solve_importance(t, rho, r)
+                resp_rb = float((r[:, None] * b).sum(axis=0).mean())
+                resp_epsi = float((emitted * psi).sum(axis=0).mean())
+            else:
+                r = None
+                psi = np.repeat(t.area_leaf[:, None], channels, axis=1)
+                stats_p = []
+                resp_rb = resp_epsi = float((psi * b).sum(axis=0).mean())
+            response = max(resp_rb, 1e-300)
+            rho_node = np.repeat(rho_c[h.root], 2, axis=0)
+            b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
+            psi_node = np.stack([t.pull_sum(psi[:, c]) for c in range(channels)], 1) / t.area_node[:, None]
+            err = link_errors(links, rho_node, psi_node, b_node)
+            est = float(err.sum() / response)
+            report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
+                             estimated_error=est, response_rb=resp_rb, response_epsi=resp_epsi,
+                             cg_iterations=[s[0] for s in stats_b] + [s[0] for s in stats_p],
+                             residual=max([s[1] for s in stats_b + stats_p], default=0.0))
+            rep.progress("refine", 0.3 + 0.4 * min(1.0, rnd / MAX_ROUNDS),
+                         f"round {rnd}: {len(h)} elements, {len(links)} links, est. error {est:.3g}")
+            if est <= settings.error_threshold or rnd == MAX_ROUNDS:
+                break
+            if settings.time_limit and time.perf_counter() - t0 > settings.time_limit:
+                report.stop_reason = "time limit"
+                break
+            eps = err.max() / 4 if eps is None else eps / 4
+            chosen = np.flatnonzero(err > eps)
+            room = int(settings.max_elements) - len(h)
+            if room < 4:
+                budget_hit = True
+                break
+            if 4 * len(chosen) > room:
+                chosen = chosen[np.argsort(-err[chosen])][: room // 4]
+                budget_hit = True
+            new, keep, fresh = refine(h, links, chosen, caster, rng, total_area, rep)
+            if len(fresh) == 0:
+                report.stop_reason = "converged at minimum element size"
+                break
+            links = links.take(keep)
+            links.extend(new)
+            direct = np.concatenate([direct, element_direct(fresh)])
+            escape = np.concatenate([escape, element_escape(fresh)])
+        if budget_hit:
+            report.stop_reason = "element budget reached"
+            rep.warn("refine", f"element budget of {settings.max_elements} reached")
+        report.add_stage("refine")
+
+        # final gather at the bake points
+        rep.status("gather", f"final gather at {len(points.positions)} points", 0.7)
+        res = _reconstruct(points, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct, hits is not None,
+                           lights, env, caster, rng, channels, rep, report)
+        report.add_stage("gather")
+    finally:
+        caster.close()
+    report.finish(caster, h, links)
+    rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
+    report.warnings = list(rep.warnings)
+    return BakeResult(res[0], res[1], report.as_dict(), h)
+
+
+def _reconstruct(points, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, lights, env,
+                 caster, rng, channels, rep, report):
+    pos_in = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
+    nrm_in = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
+    tri_in = np.asarray(points.triangles, dtype=np.int64).reshape(-1)
+    n_all = len(pos_in)
+    lighting = np.zeros((n_all, 3))
+    combined = np.zeros((n_all, 3))
+    if n_all == 0:
+        return combined, lighting
+    nrm_in = nrm_in / np.maximum(np.linalg.norm(nrm_in, axis=1, keepdims=True), 1e-300)
+    # corners at one position with one normal on one face plane give one value
+    key = np.round(np.concatenate([pos_in / caster.diagonal * 1e7, nrm_in * 1e6], axis=1)).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    pos, nrm, tri = pos_in[first], nrm_in[first], tri_in[first]
+    k = to_kept[np.clip(tri, 0, len(to_kept) - 1)]
+    k = np.where(tri >= 0, k, -1)
+    # importance of the leaf under each point decides whether it is gathered
+    gather = np.ones(len(pos), dtype=bool)
+    leaf_patch = np.full(len(pos), -1)
+    on = k >= 0
+    if on.any():
+        bary = _points_bary(BakePoints(pos[on], nrm[on], k[on]), v, tris_all[to_kept >= 0])
+        leaf = h.locate(k[on], bary)
+        lpos = np.full(len(h), -1)
+        lpos[t.leaves] = np.arange(len(t.leaves))
+        side = (np.einsum("nc,nc->n", nrm[on], h.normal[leaf]) < 0).astype(np.int64)
+        leaf_patch[on] = 2 * lpos[leaf] + side
+        if use_imp:
+            gather[on] = psi[leaf_patch[on]].max(axis=1) > 0
+    n_skip = int((~gather).sum())
+    if n_skip:
+        report.skip("gather", f"{n_skip} bake points have zero importance: element values used, no gather")
+    # nudge into the face and off it, so points on edges see neighbouring faces from inside
+    centre = np.where(on[:, None], v[tris_all[np.clip(tri, 0, None)]].mean(axis=1), pos)
+    inward = centre - pos
+    inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-300)
+    p = pos + inward * 1e-5 * caster.diagonal + nrm * caster.offset
+    irr = np.zeros((len(pos), channels))
+    g = np.flatnonzero(gather)
+    if len(g):
+        b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
+        irr[g] = gather_irradiance(p[g], nrm[g], h, b_node, caster, rng, rep,
+                                   lambda f: rep.progress("gather", 0.7 + 0.25 * f))
+        if lights or env.max() > 0:
+            irr[g] += lightmod.direct_irradiance(p[g], nrm[g], lights, env, caster, rng, POINT_LIGHT_SAMPLES,
+                                                 rep)[:, :channels]
+    s = np.flatnonzero(~gather)
+    if len(s):
+        h_leaf = t.irradiance(b) + direct[t.leaves].reshape(-1, channels)
+        irr[s] = h_leaf[leaf_patch[s]]
+    irr = np.maximum(irr, 0.0)
+    e3 = np.repeat(irr, 3, axis=1) if channels == 1 else irr
+    lit = e3 / np.pi
+    safe_tri = np.clip(tri, 0, None)
+    rho_p = np.where((tri >= 0)[:, None], rho_all[safe_tri], 0.0)
+    emit_p = np.where((tri >= 0)[:, None], emit_all[safe_tri], 0.0)
+    comb = emit_p + rho_p * lit
+    return comb[inverse], lit[inverse]

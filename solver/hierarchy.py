@@ -1,0 +1,135 @@
+"""Element quadtrees over the input triangles (Hanrahan 91), as structure-of-arrays.
+
+Every element is a triangle; subdividing one at its edge midpoints gives four
+similar children (0..2 at the corners, 3 in the middle, stored contiguously),
+so aspect ratios never get worse. Each element has two sides (front = along
+its normal, back); a *patch* is one side of one element, numbered 2*e + side.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Barycentric centroids of the four children: an equal-weight 4-point rule,
+# exact for linear integrands, reused as receiver quadrature.
+QUAD_BARY = np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3], [1 / 3, 1 / 3, 1 / 3]])
+
+
+def triangle_frames(tri: np.ndarray):
+    """(N,3,3) triangles -> areas (N,), unit normals (N,3), centroids (N,3)."""
+    c = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(c, axis=1)
+    normal = c / np.maximum(length, 1e-300)[:, None]
+    return 0.5 * length, normal, tri.mean(axis=1)
+
+
+def children_of(tri: np.ndarray) -> np.ndarray:
+    """(N,3,3) -> (N,4,3,3) midpoint subdivision."""
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    m01, m12, m20 = (v0 + v1) / 2, (v1 + v2) / 2, (v2 + v0) / 2
+    return np.stack([
+        np.stack([v0, m01, m20], 1),
+        np.stack([m01, v1, m12], 1),
+        np.stack([m20, m12, v2], 1),
+        np.stack([m12, m20, m01], 1),
+    ], 1)
+
+
+def sample_triangles(tri: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(N,3,3) -> (N, count, 3) uniform points, stratified over `count` strata when count is 4**k."""
+    n = len(tri)
+    u = rng.random((n, count, 2))
+    flip = u.sum(axis=2) > 1
+    u[flip] = 1 - u[flip]
+    b = np.concatenate([1 - u.sum(axis=2, keepdims=True), u], axis=2)
+    levels = int(round(np.log(count) / np.log(4))) if count > 1 else 0
+    if 4 ** levels == count and levels > 0:
+        # map the sample of stratum s into the s-th sub-triangle of a `levels`-deep subdivision
+        sub = np.eye(3)[None]
+        for _ in range(levels):
+            sub = children_of_bary(sub)
+        b = np.einsum("nsk,skc->nsc", b, sub)
+    return np.einsum("nsk,nkc->nsc", b, tri)
+
+
+def children_of_bary(sub: np.ndarray) -> np.ndarray:
+    """Subdivide barycentric triangles (S,3,3) -> (4S,3,3), keeping stratum order."""
+    return children_of(sub).reshape(-1, 3, 3)
+
+
+class Hierarchy:
+    """All elements ever made; leaves are the ones without children."""
+
+    def __init__(self, triangles: np.ndarray):
+        n = len(triangles)
+        self.tri = np.asarray(triangles, dtype=np.float64)
+        self.area, self.normal, self.centroid = triangle_frames(self.tri)
+        self.parent = np.full(n, -1, dtype=np.int64)
+        self.child = np.full(n, -1, dtype=np.int64)  # first of four children, -1 for a leaf
+        self.level = np.zeros(n, dtype=np.int16)
+        self.root = np.arange(n, dtype=np.int64)  # input triangle each element lies in
+        self.n_roots = n
+
+    def __len__(self):
+        return len(self.area)
+
+    @property
+    def size(self):
+        """(N,) longest edge, metres."""
+        t = self.tri
+        return np.max(np.linalg.norm(t - np.roll(t, 1, axis=1), axis=2), axis=1)
+
+    def subdivide(self, ids: np.ndarray) -> np.ndarray:
+        """Give leaves `ids` four children each; returns (len(ids), 4) child ids (existing ones reused)."""
+        ids = np.unique(np.asarray(ids, dtype=np.int64))
+        new = ids[self.child[ids] < 0]
+        first = len(self.area)
+        if len(new):
+            kids = children_of(self.tri[new]).reshape(-1, 3, 3)
+            area, normal, centroid = triangle_frames(kids)
+            normal[:] = np.repeat(self.normal[new], 4, axis=0)  # children keep the exact parent plane
+            self.tri = np.concatenate([self.tri, kids])
+            self.area = np.concatenate([self.area, area])
+            self.normal = np.concatenate([self.normal, normal])
+            self.centroid = np.concatenate([self.centroid, centroid])
+            self.parent = np.concatenate([self.parent, np.repeat(new, 4)])
+            self.child = np.concatenate([self.child, np.full(4 * len(new), -1, dtype=np.int64)])
+            self.level = np.concatenate([self.level, np.repeat(self.level[new] + 1, 4).astype(np.int16)])
+            self.root = np.concatenate([self.root, np.repeat(self.root[new], 4)])
+            self.child[new] = first + 4 * np.arange(len(new))
+        return self.child[ids][:, None] + np.arange(4)
+
+    def leaves(self) -> np.ndarray:
+        return np.flatnonzero(self.child < 0)
+
+    def locate(self, roots: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        """Leaf element containing each point given as (input triangle, barycentric (N,3))."""
+        node = np.asarray(roots, dtype=np.int64).copy()
+        b = np.asarray(bary, dtype=np.float64).copy()
+        active = np.flatnonzero(self.child[node] >= 0)
+        while len(active):
+            bb = b[active]
+            corner = np.argmax(bb, axis=1)
+            big = bb[np.arange(len(bb)), corner] > 0.5
+            which = np.where(big, corner, 3)
+            nb = np.where(big[:, None], 2 * bb - np.eye(3)[corner], 1 - 2 * bb)
+            # child 3 is (m12, m20, m01): its barycentrics are 1 - 2b in that vertex order
+            node[active] = self.child[node[active]] + which
+            b[active] = np.clip(nb, 0.0, 1.0)
+            active = active[self.child[node[active]] >= 0]
+        return node
+
+    def ancestors(self, leaves: np.ndarray):
+        """COO pairs (row into `leaves`, ancestor-or-self element id) for push-pull."""
+        rows = [np.arange(len(leaves))]
+        cols = [leaves]
+        node = leaves
+        idx = np.arange(len(leaves))
+        while True:
+            up = self.parent[node]
+            keep = up >= 0
+            if not keep.any():
+                break
+            node, idx = up[keep], idx[keep]
+            rows.append(idx)
+            cols.append(node)
+        return np.concatenate(rows), np.concatenate(cols)

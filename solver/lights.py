@@ -1,0 +1,168 @@
+"""Direct light ("first shot") from Blender lights and the world, in Cycles' units.
+
+Each function returns irradiance (W m^-2, RGB) at points on the side their
+normals give. The unoccluded part is analytic (inverse square law, or the exact
+contour form factor for area lights); shadow rays only estimate the visible
+fraction, with stratified samples over the light's extent.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .formfactor import point_polygon, regular_polygon
+from .scene import AreaLight, PointLight, SpotLight, SunLight
+
+CHUNK = 1 << 14  # points per batch: bounds memory and keeps cancellation responsive
+
+
+def point_intensity(power: np.ndarray) -> np.ndarray:
+    """Radiant intensity (W/sr) of a Blender point or spot light of `power` watts.
+
+    Cycles: radiance of the sphere = P / (4 pi) / (pi r^2) * pi ... which makes the
+    intensity seen from any direction P / (4 pi^2) * pi = P / (4 pi) W/sr.
+    """
+    return np.asarray(power, dtype=np.float64) / (4 * np.pi)
+
+
+def area_radiance(light: AreaLight) -> np.ndarray:
+    """Emitted radiance of a Blender area light (one-sided, front = light's -Z)."""
+    area = light.size_x * light.size_y
+    if light.shape in ("DISK", "ELLIPSE"):
+        area *= np.pi / 4
+    return np.asarray(light.power, dtype=np.float64) / (4 * max(area, 1e-300))
+
+
+def spot_attenuation(light: SpotLight, to_point: np.ndarray) -> np.ndarray:
+    """Cycles' spot cone: smoothstep falloff over the blend zone, 0 outside the cone."""
+    cos_half = np.cos(light.spot_size / 2)
+    smooth = (1 - cos_half) * light.spot_blend
+    cos_a = to_point @ (np.asarray(light.direction) / np.linalg.norm(light.direction))
+    t = np.clip((cos_a - cos_half) / smooth, 0.0, 1.0) if smooth > 0 else (cos_a > cos_half).astype(float)
+    return np.where(cos_a > cos_half, t * t * (3 - 2 * t), 0.0)
+
+
+def _disk_samples(m: int, rng) -> np.ndarray:
+    """(m, 2) stratified points on the unit disk (concentric-free sunflower + jitter)."""
+    k = np.arange(m) + rng.random(m) * 0.999
+    r = np.sqrt(k / m)
+    phi = k * np.pi * (3 - np.sqrt(5)) + rng.random() * 2 * np.pi
+    return np.stack([r * np.cos(phi), r * np.sin(phi)], 1)
+
+
+def _basis(w: np.ndarray):
+    """Orthonormal (u, v) perpendicular to unit vectors w (N,3)."""
+    a = np.where(np.abs(w[:, :1]) > 0.9, np.array([[0.0, 1.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))
+    u = np.cross(w, a)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(w, u)
+
+
+def _point_like(light, pts, nrm, caster, m, rng):
+    pos = np.asarray(light.position, dtype=np.float64)
+    d = pos - pts
+    dist = np.linalg.norm(d, axis=1)
+    w = d / np.maximum(dist, 1e-300)[:, None]
+    cos = np.einsum("nc,nc->n", nrm, w)
+    e = point_intensity(light.power)[None, :] * (np.maximum(cos, 0) / np.maximum(dist, 1e-300) ** 2)[:, None]
+    if isinstance(light, SpotLight):
+        e *= spot_attenuation(light, -w)[:, None]
+    lit = np.flatnonzero(e.max(axis=1) > 0)
+    if len(lit) == 0:
+        return e
+    count = 1 if light.radius <= 0 else m
+    u, v = _basis(w[lit])
+    s = _disk_samples(count, rng) * light.radius
+    targets = pos + u[:, None] * s[None, :, :1] + v[:, None] * s[None, :, 1:]
+    vis = caster.visible(np.repeat(pts[lit], count, 0), targets.reshape(-1, 3), np.repeat(nrm[lit], count, 0))
+    e[lit] *= vis.reshape(-1, count).mean(axis=1)[:, None]
+    return e
+
+
+def _sun(light: SunLight, pts, nrm, caster, m, rng):
+    to_sun = -np.asarray(light.direction, dtype=np.float64)
+    to_sun /= np.linalg.norm(to_sun)
+    cos = nrm @ to_sun
+    e = np.asarray(light.strength, dtype=np.float64)[None, :] * np.maximum(cos, 0)[:, None]
+    lit = np.flatnonzero(cos > 0)
+    if len(lit) == 0:
+        return e
+    count = 1 if light.angle <= 0 else m
+    u, v = _basis(to_sun[None, :])
+    s = _disk_samples(count, rng) * np.tan(light.angle / 2)
+    dirs = to_sun + s[:, :1] * u + s[:, 1:] * v
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    o = np.repeat(pts[lit], count, 0)
+    esc = caster.escapes(o, np.tile(dirs, (len(lit), 1)), np.repeat(nrm[lit], count, 0))
+    e[lit] *= esc.reshape(-1, count).mean(axis=1)[:, None]
+    return e
+
+
+def area_polygon(light: AreaLight) -> np.ndarray:
+    ax = np.asarray(light.axes, dtype=np.float64)
+    c = np.asarray(light.position, dtype=np.float64)
+    hx, hy = light.size_x / 2, light.size_y / 2
+    if light.shape in ("DISK", "ELLIPSE"):
+        return regular_polygon(c, ax[0], ax[1], hx, hy)
+    return np.array([c - hx * ax[0] - hy * ax[1], c + hx * ax[0] - hy * ax[1],
+                     c + hx * ax[0] + hy * ax[1], c - hx * ax[0] + hy * ax[1]])
+
+
+def _area(light: AreaLight, pts, nrm, caster, m, rng):
+    poly = area_polygon(light)
+    normal = np.asarray(light.axes, dtype=np.float64)[2]
+    front = (pts - light.position) @ normal > 0
+    f = point_polygon(pts, nrm, np.broadcast_to(poly, (len(pts),) + poly.shape))
+    e = np.pi * area_radiance(light)[None, :] * (f * front)[:, None]
+    lit = np.flatnonzero(e.max(axis=1) > 0)
+    if len(lit) == 0:
+        return e
+    s = _disk_samples(m, rng) if light.shape in ("DISK", "ELLIPSE") else (rng.random((m, 2)) * 2 - 1) * 0.999
+    if light.shape not in ("DISK", "ELLIPSE"):  # stratify the square
+        g = int(np.sqrt(m))
+        if g * g == m:
+            ij = np.stack(np.meshgrid(np.arange(g), np.arange(g)), -1).reshape(-1, 2)
+            s = ((ij + rng.random((m, 2))) / g) * 2 - 1
+    ax = np.asarray(light.axes, dtype=np.float64)
+    targets = light.position + s[:, :1] * ax[0] * light.size_x / 2 + s[:, 1:] * ax[1] * light.size_y / 2
+    # only the part of the light in front of the point contributes
+    vis = caster.visible(np.repeat(pts[lit], m, 0), np.tile(targets, (len(lit), 1)), np.repeat(nrm[lit], m, 0),
+                         np.tile(normal, (len(lit) * m, 1)))
+    infront = ((np.tile(targets, (len(lit), 1)) - np.repeat(pts[lit], m, 0)) * np.repeat(nrm[lit], m, 0)).sum(1) > 0
+    w = infront.reshape(-1, m)
+    frac = (vis.reshape(-1, m) & w).sum(1) / np.maximum(w.sum(1), 1)
+    e[lit] *= frac[:, None]
+    return e
+
+
+def _environment(radiance, pts, nrm, caster, m, rng):
+    """Uniform world: irradiance pi L times the cosine-weighted unoccluded fraction."""
+    g = int(np.sqrt(m))
+    m = g * g
+    ij = np.stack(np.meshgrid(np.arange(g), np.arange(g)), -1).reshape(-1, 2)
+    uv = (ij + rng.random((m, 2))) / g
+    r, phi = np.sqrt(uv[:, 0]), 2 * np.pi * uv[:, 1]
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0, 1 - uv[:, 0]))], 1)
+    u, v = _basis(nrm)
+    dirs = (local[None, :, :1] * u[:, None] + local[None, :, 1:2] * v[:, None] + local[None, :, 2:] * nrm[:, None])
+    esc = caster.escapes(np.repeat(pts, m, 0), dirs.reshape(-1, 3), np.repeat(nrm, m, 0))
+    return np.pi * np.asarray(radiance)[None, :] * esc.reshape(-1, m).mean(axis=1)[:, None]
+
+
+def direct_irradiance(pts, nrm, lights, environment, caster, rng, samples=16, reporter=None):
+    """(N, 3) irradiance from all lights and the world at points `pts` with side normals `nrm`."""
+    out = np.zeros((len(pts), 3))
+    env = np.asarray(environment, dtype=np.float64)
+    for a in range(0, len(pts), CHUNK):
+        p, n = pts[a:a + CHUNK], nrm[a:a + CHUNK]
+        for light in lights:
+            if isinstance(light, (PointLight, SpotLight)):
+                out[a:a + CHUNK] += _point_like(light, p, n, caster, samples, rng)
+            elif isinstance(light, SunLight):
+                out[a:a + CHUNK] += _sun(light, p, n, caster, samples, rng)
+            elif isinstance(light, AreaLight):
+                out[a:a + CHUNK] += _area(light, p, n, caster, samples, rng)
+        if env.max() > 0:
+            out[a:a + CHUNK] += _environment(env, p, n, caster, samples, rng)
+        if reporter is not None:
+            reporter.check()
+    return out

@@ -1,0 +1,149 @@
+"""Links between elements (Hanrahan 91) and the refinement oracle (Smits 92).
+
+A link joins two patches (element, side) in both directions at once and stores
+their symmetric throughput G = A_i F_ij = A_j F_ji (m^2), so the transport
+operator keeps reciprocity exactly: that makes the system symmetric (see
+solve.py) and the radiosity and importance solutions exact adjoints.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .formfactor import point_polygon
+from .hierarchy import QUAD_BARY, Hierarchy
+
+PAIR_CHUNK = 1 << 15
+VIS_RAYS = 4
+MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
+
+
+@dataclass
+class Links:
+    i: np.ndarray  # (L,) element ids
+    j: np.ndarray
+    si: np.ndarray  # (L,) side of i facing j (0 front, 1 back)
+    sj: np.ndarray
+    G: np.ndarray  # (L,) throughput with visibility, m^2
+    dG: np.ndarray  # (L,) error estimate of G, m^2
+
+    @classmethod
+    def empty(cls):
+        z = np.zeros(0, dtype=np.int64)
+        return cls(z, z.copy(), z.astype(np.int8), z.astype(np.int8), np.zeros(0), np.zeros(0))
+
+    def __len__(self):
+        return len(self.G)
+
+    def extend(self, other: "Links"):
+        for name in ("i", "j", "si", "sj", "G", "dG"):
+            setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)]))
+
+    def take(self, keep: np.ndarray) -> "Links":
+        return Links(self.i[keep], self.j[keep], self.si[keep], self.sj[keep], self.G[keep], self.dG[keep])
+
+
+def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
+    swap = h.area[i] > h.area[j]  # integrate over the smaller element, exactly over the larger
+    a = np.where(swap, j, i)
+    b = np.where(swap, i, j)
+    ca, cb = h.centroid[a], h.centroid[b]
+    na, nb = h.normal[a], h.normal[b]
+    sa = np.where(np.einsum("nc,nc->n", cb - ca, na) >= 0, 1.0, -1.0)
+    sb = np.where(np.einsum("nc,nc->n", ca - cb, nb) >= 0, 1.0, -1.0)
+    tb = h.tri[b]
+    # coplanar pairs exchange nothing (both planar, same plane)
+    size = np.maximum(h.size[a], h.size[b])
+    off_plane = np.abs(np.einsum("nkc,nc->nk", tb - ca[:, None], na)).max(axis=1)
+    live = off_plane > 1e-9 * size
+    n = len(a)
+    q = len(QUAD_BARY)
+    xq = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[a])
+    nq = np.repeat(na * sa[:, None], q, axis=0)
+    f = point_polygon(xq.reshape(-1, 3), nq, np.repeat(tb, q, axis=0)).reshape(n, q)
+    g0 = h.area[a] * f.mean(axis=1) * live
+    # quadrature error: the 4-point rule against its own centre point (the 1-point rule)
+    dg0 = h.area[a] * np.abs(f.mean(axis=1) - f[:, 3]) * live
+    vis = np.ones(n)
+    test = np.flatnonzero(g0 > 0)
+    if len(test):
+        from .hierarchy import sample_triangles
+
+        targets = sample_triangles(tb[test], VIS_RAYS, rng)
+        starts = xq[test][:, np.arange(VIS_RAYS) % q]
+        ok = caster.visible(starts.reshape(-1, 3), targets.reshape(-1, 3),
+                            np.repeat(na[test] * sa[test, None], VIS_RAYS, 0),
+                            np.repeat(nb[test] * sb[test, None], VIS_RAYS, 0))
+        vis[test] = ok.reshape(-1, VIS_RAYS).mean(axis=1)
+    partial = (vis > 0) & (vis < 1)
+    G = g0 * vis
+    dG = dg0 * vis + g0 * partial * 0.5
+    side_a = (sa < 0).astype(np.int8)
+    side_b = (sb < 0).astype(np.int8)
+    si = np.where(swap, side_b, side_a)
+    sj = np.where(swap, side_a, side_b)
+    keep = g0 > 0
+    return Links(i[keep], j[keep], si[keep], sj[keep], G[keep], dG[keep])
+
+
+def evaluate(h: Hierarchy, i: np.ndarray, j: np.ndarray, caster, rng, reporter=None) -> Links:
+    out = Links.empty()
+    for s in range(0, len(i), PAIR_CHUNK):
+        out.extend(_evaluate_chunk(h, i[s:s + PAIR_CHUNK], j[s:s + PAIR_CHUNK], caster, rng))
+        if reporter is not None:
+            reporter.check()
+    return out
+
+
+def initial_links(h: Hierarchy, caster, rng, reporter=None, on_progress=None) -> Links:
+    """Every pair of input triangles (i < j), streamed in row blocks; O(k^2), see clustering."""
+    n = h.n_roots
+    out = Links.empty()
+    rows_per_block = max(1, PAIR_CHUNK // max(n, 1))
+    for r0 in range(0, n, rows_per_block):
+        rows = np.arange(r0, min(n, r0 + rows_per_block))
+        i = np.repeat(rows, n)
+        j = np.tile(np.arange(n), len(rows))
+        keep = j > i
+        out.extend(evaluate(h, i[keep], j[keep], caster, rng, reporter))
+        if on_progress is not None:
+            on_progress(min(1.0, (r0 + len(rows)) * (2 * n - r0 - len(rows)) / max(n * n, 1)))
+    return out
+
+
+def link_errors(links: Links, rho_node, psi_density, b_node):
+    """(L,) importance-weighted error of each link: the larger of its two directions.
+
+    rho_node, psi_density, b_node: (patches, C) reflectance, importance per area and
+    radiosity of every patch (element side). A link's contribution to the detector
+    response is rho_i * (Psi_i / A_i) * G_ij * B_j; its error uses dG instead of G.
+    """
+    pi = 2 * links.i + links.si
+    pj = 2 * links.j + links.sj
+    e_ij = (rho_node[pi] * psi_density[pi] * b_node[pj]).mean(axis=1)
+    e_ji = (rho_node[pj] * psi_density[pj] * b_node[pi]).mean(axis=1)
+    return links.dG * np.maximum(e_ij, e_ji)
+
+
+def refine(h: Hierarchy, links: Links, chosen: np.ndarray, caster, rng, total_area, reporter=None):
+    """Replace the chosen links by links to the children of their larger element.
+
+    Returns (new Links, kept mask over the old links, ids of newly split elements).
+    Links whose elements are both at the minimum size stay as they are.
+    """
+    i, j = links.i[chosen], links.j[chosen]
+    split_i = h.area[i] >= h.area[j]
+    big = np.where(split_i, i, j)
+    ok = h.area[big] > MIN_RELATIVE_AREA * total_area
+    chosen, i, j, split_i, big = chosen[ok], i[ok], j[ok], split_i[ok], big[ok]
+    keep = np.ones(len(links), dtype=bool)
+    keep[chosen] = False
+    before = len(h)
+    uniq = np.unique(big)
+    kids_per_link = h.subdivide(uniq)[np.searchsorted(uniq, big)]  # (n, 4)
+    other = np.where(split_i, j, i)
+    ni = np.where(split_i[:, None], kids_per_link, other[:, None]).ravel()
+    nj = np.where(split_i[:, None], other[:, None], kids_per_link).ravel()
+    new = evaluate(h, ni, nj, caster, rng, reporter)
+    return new, keep, np.arange(before, len(h))

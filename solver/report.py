@@ -1,0 +1,69 @@
+"""The run report: the series behind "error against run time", totals, skipped work."""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+
+class RunReport:
+    def __init__(self, settings):
+        self.settings = asdict(settings)
+        self.start = time.perf_counter()
+        self.last = self.start
+        self.stages: dict[str, float] = {}
+        self.iterations: list[dict] = []
+        self.skipped: list[dict] = []
+        self.warnings: list[str] = []
+        self.importance = False
+        self.stop_reason = "error threshold reached"
+        self.detector_rays = 0
+        self.totals: dict = {}
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+    def total_seconds(self) -> float:
+        return self.totals.get("seconds", self.elapsed())
+
+    def add_stage(self, name: str):
+        now = time.perf_counter()
+        self.stages[name] = self.stages.get(name, 0.0) + now - self.last
+        self.last = now
+
+    def skip(self, what: str, why: str):
+        self.skipped.append({"what": what, "why": why})
+
+    def iteration(self, **fields):
+        fields["seconds"] = self.elapsed()
+        self.iterations.append(fields)
+
+    def finish(self, caster, h, links):
+        last = self.iterations[-1] if self.iterations else {}
+        seconds = self.elapsed()
+        self.totals = {
+            "seconds": seconds,
+            "elements": int(len(h)),
+            "leaves": int(last.get("leaves", 0)),
+            "links": int(len(links)),
+            "rays": int(caster.rays_cast),
+            "ray_seconds": float(caster.seconds),
+            "rays_per_second": float(caster.rays_cast / caster.seconds) if caster.seconds > 0 else 0.0,
+            "embree_share": float(caster.seconds / seconds) if seconds > 0 else 0.0,
+            "estimated_error": float(last.get("estimated_error", 0.0)),
+        }
+
+    def as_dict(self) -> dict:
+        last = self.iterations[-1] if self.iterations else {}
+        rb, ep = last.get("response_rb", 0.0), last.get("response_epsi", 0.0)
+        return {
+            "settings": self.settings,
+            "importance": self.importance,
+            "stop_reason": self.stop_reason,
+            "stages": self.stages,
+            "iterations": self.iterations,
+            "totals": self.totals,
+            "detector_response": {"R_B": rb, "E_Psi": ep,
+                                  "relative_difference": abs(rb - ep) / max(abs(rb), 1e-300)},
+            "skipped": self.skipped,
+            "warnings": self.warnings,
+        }

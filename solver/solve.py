@@ -1,0 +1,140 @@
+"""The dual solve: radiosity L B = E and importance L* Psi = R with L* = L^T.
+
+On the leaf patches the hierarchical operator is B = E + diag(rho) K B with
+K = A^-1 S, where S (gather over links between any two levels, pull = area
+average, push = spread per area) is symmetric because every link carries one
+throughput G for both directions. Scaling rows by A/rho gives
+
+    M = diag(A / rho) - S          (symmetric positive definite for rho < 1)
+    radiosity:  M B = (A / rho) E
+    importance: M w = R,  Psi = (A / rho) w
+
+so one preconditioned conjugate-gradient code solves both, converging in
+O(sqrt(1 / (1 - rho))) iterations where Jacobi needs O(1 / (1 - rho)).
+Patches with rho = 0 are not unknowns: B = E there, and their importance is
+R plus what they pass on. <E, Psi> = <R, B> holds to the solve tolerance.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .hierarchy import Hierarchy
+from .linking import Links
+
+TOLERANCE = 1e-11
+MAX_ITERATIONS = 20000
+
+
+class Transport:
+    """The operator S on the current hierarchy's leaf patches (index 2k + side for leaf k)."""
+
+    def __init__(self, h: Hierarchy, links: Links):
+        self.leaves = h.leaves()
+        rows, cols = h.ancestors(self.leaves)
+        self.anc_leaf = np.concatenate([2 * rows, 2 * rows + 1])
+        self.anc_node = np.concatenate([2 * cols, 2 * cols + 1])
+        self.area_leaf = np.repeat(h.area[self.leaves], 2)
+        self.area_node = np.maximum(np.repeat(h.area, 2), 1e-300)
+        self.n_nodes = 2 * len(h)
+        self.n = 2 * len(self.leaves)
+        self.pi = 2 * links.i + links.si
+        self.pj = 2 * links.j + links.sj
+        self.G = links.G
+
+    def pull(self, x: np.ndarray) -> np.ndarray:
+        """Leaf values (n,) -> area averages on every patch of the hierarchy (n_nodes,)."""
+        w = (self.area_leaf * x)[self.anc_leaf]
+        return np.bincount(self.anc_node, weights=w, minlength=self.n_nodes) / self.area_node
+
+    def pull_sum(self, x: np.ndarray) -> np.ndarray:
+        """Leaf values (n,) -> sums over the leaves of every patch (extensive quantities)."""
+        return np.bincount(self.anc_node, weights=x[self.anc_leaf], minlength=self.n_nodes)
+
+    def gather(self, x: np.ndarray) -> np.ndarray:
+        """Irradiance-like flux per patch (n_nodes,): sum over links of G * pulled x."""
+        xb = self.pull(x)
+        return (np.bincount(self.pi, weights=self.G * xb[self.pj], minlength=self.n_nodes)
+                + np.bincount(self.pj, weights=self.G * xb[self.pi], minlength=self.n_nodes))
+
+    def push(self, flux: np.ndarray) -> np.ndarray:
+        """Flux received by patches (n_nodes,) -> irradiance at the leaves (n,)."""
+        return np.bincount(self.anc_leaf, weights=(flux / self.area_node)[self.anc_node], minlength=self.n)
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """S x for one channel (n,)."""
+        return self.area_leaf * self.push(self.gather(x))
+
+    def irradiance(self, b: np.ndarray) -> np.ndarray:
+        """(n, C) irradiance at leaf patches from radiosity b (n, C)."""
+        return np.stack([self.push(self.gather(b[:, c])) for c in range(b.shape[1])], 1)
+
+
+def _cg(apply_m, diag, rhs, x0):
+    """Jacobi-preconditioned CG for one SPD system; returns (x, iterations, relative residual)."""
+    x = x0.copy()
+    r = rhs - apply_m(x)
+    norm_b = np.linalg.norm(rhs)
+    if norm_b == 0:
+        return np.zeros_like(rhs), 0, 0.0
+    z = r / diag
+    p = z.copy()
+    rz = r @ z
+    it = 0
+    res = np.linalg.norm(r) / norm_b
+    while res > TOLERANCE and it < MAX_ITERATIONS:
+        q = apply_m(p)
+        pq = p @ q
+        if not pq > 0:  # lost positive definiteness (rho >= 1 would do it); stop, never diverge
+            break
+        alpha = rz / pq
+        x += alpha * p
+        r -= alpha * q
+        it += 1
+        res = np.linalg.norm(r) / norm_b
+        z = r / diag
+        rz_new = r @ z
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x, it, res
+
+
+def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=None):
+    """B (n, C) from emitted radiosity E (n, C) and reflectance rho (n, C) on leaf patches."""
+    out = emitted.copy()
+    stats = []
+    for c in range(emitted.shape[1]):
+        unknown = rho[:, c] > 0
+        d = np.where(unknown, t.area_leaf / np.where(unknown, rho[:, c], 1.0), 1.0)
+
+        def apply_m(x, unknown=unknown, d=d):
+            xu = np.where(unknown, x, 0.0)
+            return np.where(unknown, d * xu - t.apply(xu), 0.0)
+
+        fixed = np.where(unknown, 0.0, emitted[:, c])
+        rhs = np.where(unknown, d * emitted[:, c] + t.apply(fixed), 0.0)
+        x0 = np.where(unknown, guess[:, c] if guess is not None else emitted[:, c], 0.0)
+        x, it, res = _cg(apply_m, d, rhs, x0)
+        out[:, c] = np.where(unknown, x, emitted[:, c])
+        stats.append((it, res))
+    return out, stats
+
+
+def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray):
+    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel."""
+    n, channels = rho.shape
+    out = np.zeros((n, channels))
+    stats = []
+    for c in range(channels):
+        unknown = rho[:, c] > 0
+        d = np.where(unknown, t.area_leaf / np.where(unknown, rho[:, c], 1.0), 1.0)
+
+        def apply_m(x, unknown=unknown, d=d):
+            xu = np.where(unknown, x, 0.0)
+            return np.where(unknown, d * xu - t.apply(xu), 0.0)
+
+        rhs = np.where(unknown, detector, 0.0)
+        w, it, res = _cg(apply_m, d, rhs, rhs / d)
+        w = np.where(unknown, w, 0.0)
+        out[:, c] = np.where(unknown, d * w, detector + t.apply(w))
+        stats.append((it, res))
+    return out, stats
