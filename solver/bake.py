@@ -19,7 +19,7 @@ from .visibility import RayCaster
 
 MAX_REFLECTANCE = 0.999
 ELEMENT_LIGHT_SAMPLES = 16
-POINT_LIGHT_SAMPLES = 64
+POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
 ESCAPE_RAYS = 16
 CLOSURE_LIMIT = 1.25  # most a row of form factors is scaled up by

@@ -15,21 +15,12 @@ from .scene import AreaLight, PointLight, SpotLight, SunLight
 CHUNK = 1 << 14  # points per batch: bounds memory and keeps cancellation responsive
 
 
-def point_intensity(power: np.ndarray) -> np.ndarray:
-    """Radiant intensity (W/sr) of a Blender point or spot light of `power` watts.
-
-    Cycles: radiance of the sphere = P / (4 pi) / (pi r^2) * pi ... which makes the
-    intensity seen from any direction P / (4 pi^2) * pi = P / (4 pi) W/sr.
-    """
-    return np.asarray(power, dtype=np.float64) / (4 * np.pi)
-
-
 def area_radiance(light: AreaLight) -> np.ndarray:
-    """Emitted radiance of a Blender area light (one-sided, front = light's -Z)."""
+    """Lambertian radiance of a Blender area light, one-sided (front = light's -Z): P / (pi A)."""
     area = light.size_x * light.size_y
     if light.shape in ("DISK", "ELLIPSE"):
         area *= np.pi / 4
-    return np.asarray(light.power, dtype=np.float64) / (4 * max(area, 1e-300))
+    return np.asarray(light.power, dtype=np.float64) / (np.pi * max(area, 1e-300))
 
 
 def spot_attenuation(light: SpotLight, to_point: np.ndarray) -> np.ndarray:
@@ -58,43 +49,74 @@ def _basis(w: np.ndarray):
 
 
 def _point_like(light, pts, nrm, caster, m, rng):
+    """Point and spot lights (docs/cycles-units.md).
+
+    Radius 0: intensity P / (4 pi). Soft falloff (Blender's default): a disk of
+    radius r facing the point with radiance P / (4 pi^2 r^2), integrated by
+    stratified samples (horizon clip and per-ray spot cone included). Without soft
+    falloff: a sphere, i.e. the inverse-square law with the sphere's extent in
+    the shadow rays only.
+    """
     pos = np.asarray(light.position, dtype=np.float64)
+    power = np.asarray(light.power, dtype=np.float64)
     d = pos - pts
-    dist = np.linalg.norm(d, axis=1)
-    w = d / np.maximum(dist, 1e-300)[:, None]
-    cos = np.einsum("nc,nc->n", nrm, w)
-    e = point_intensity(light.power)[None, :] * (np.maximum(cos, 0) / np.maximum(dist, 1e-300) ** 2)[:, None]
-    if isinstance(light, SpotLight):
-        e *= spot_attenuation(light, -w)[:, None]
-    lit = np.flatnonzero(e.max(axis=1) > 0)
+    dist = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+    w = d / dist[:, None]
+    spot = isinstance(light, SpotLight)
+    if light.radius <= 0 or not light.soft_falloff:
+        count = 1 if light.radius <= 0 else m
+        scalar = np.maximum(np.einsum("nc,nc->n", nrm, w), 0) / dist ** 2 / (4 * np.pi)
+        if spot:
+            scalar *= spot_attenuation(light, -w)
+        lit = np.flatnonzero(scalar > 0)
+        if len(lit) and count:
+            u, v = _basis(w[lit])
+            s = _disk_samples(count, rng) * light.radius
+            targets = pos + u[:, None] * s[None, :, :1] + v[:, None] * s[None, :, 1:]
+            vis = caster.visible(np.repeat(pts[lit], count, 0), targets.reshape(-1, 3),
+                                 np.repeat(nrm[lit], count, 0))
+            scalar[lit] *= vis.reshape(-1, count).mean(axis=1)
+        return scalar[:, None] * power[None, :]
+    # soft falloff: E = P / (4 pi m) * sum_k max(0, n.w_k) * d / t_k^3 * a(w_k) * V_k
+    ahead = np.einsum("nc,nc->n", nrm, w) > -light.radius / dist
+    scalar = np.zeros(len(pts))
+    lit = np.flatnonzero(ahead)
     if len(lit) == 0:
-        return e
-    count = 1 if light.radius <= 0 else m
+        return scalar[:, None] * power[None, :]
     u, v = _basis(w[lit])
-    s = _disk_samples(count, rng) * light.radius
-    targets = pos + u[:, None] * s[None, :, :1] + v[:, None] * s[None, :, 1:]
-    vis = caster.visible(np.repeat(pts[lit], count, 0), targets.reshape(-1, 3), np.repeat(nrm[lit], count, 0))
-    e[lit] *= vis.reshape(-1, count).mean(axis=1)[:, None]
-    return e
+    s = _disk_samples(m, rng) * light.radius
+    targets = pos + u[:, None] * s[None, :, :1] + v[:, None] * s[None, :, 1:]  # (n, m, 3)
+    t = targets - pts[lit, None, :]
+    tl = np.linalg.norm(t, axis=2)
+    wk = t / tl[..., None]
+    contrib = np.maximum(np.einsum("nmc,nc->nm", wk, nrm[lit]), 0) * dist[lit, None] / tl ** 3
+    if spot:
+        contrib *= spot_attenuation(light, -wk.reshape(-1, 3)).reshape(contrib.shape)
+    hit = np.flatnonzero(contrib.max(axis=1) > 0)
+    if len(hit):
+        vis = caster.visible(np.repeat(pts[lit[hit]], m, 0), targets[hit].reshape(-1, 3),
+                             np.repeat(nrm[lit[hit]], m, 0)).reshape(-1, m)
+        contrib[hit] *= vis
+    scalar[lit] = contrib.mean(axis=1) / (4 * np.pi)
+    return scalar[:, None] * power[None, :]
 
 
 def _sun(light: SunLight, pts, nrm, caster, m, rng):
+    """E = S * mean over the sun's disc of max(0, n.w) * V: S cos(theta) above the horizon."""
     to_sun = -np.asarray(light.direction, dtype=np.float64)
     to_sun /= np.linalg.norm(to_sun)
-    cos = nrm @ to_sun
-    e = np.asarray(light.strength, dtype=np.float64)[None, :] * np.maximum(cos, 0)[:, None]
-    lit = np.flatnonzero(cos > 0)
-    if len(lit) == 0:
-        return e
     count = 1 if light.angle <= 0 else m
     u, v = _basis(to_sun[None, :])
-    s = _disk_samples(count, rng) * np.tan(light.angle / 2)
+    s = _disk_samples(count, rng) * np.tan(light.angle / 2) if count > 1 else np.zeros((1, 2))
     dirs = to_sun + s[:, :1] * u + s[:, 1:] * v
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    o = np.repeat(pts[lit], count, 0)
-    esc = caster.escapes(o, np.tile(dirs, (len(lit), 1)), np.repeat(nrm[lit], count, 0))
-    e[lit] *= esc.reshape(-1, count).mean(axis=1)[:, None]
-    return e
+    cos = np.maximum(nrm @ dirs.T, 0)  # (n, count)
+    lit = np.flatnonzero(cos.max(axis=1) > 0)
+    if len(lit):
+        esc = caster.escapes(np.repeat(pts[lit], count, 0), np.tile(dirs, (len(lit), 1)),
+                             np.repeat(nrm[lit], count, 0)).reshape(-1, count)
+        cos[lit] *= esc
+    return np.asarray(light.strength, dtype=np.float64)[None, :] * cos.mean(axis=1)[:, None]
 
 
 def area_polygon(light: AreaLight) -> np.ndarray:

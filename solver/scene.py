@@ -26,6 +26,7 @@ class PointLight:
     position: np.ndarray  # (3,) metres
     power: np.ndarray  # (3,) W, Blender's colour * power
     radius: float = 0.0  # metres (Blender's "Radius", soft size)
+    soft_falloff: bool = True  # Blender's use_soft_falloff: a disk facing the point (else a sphere)
 
 
 @dataclass
@@ -36,6 +37,7 @@ class SpotLight:
     radius: float = 0.0
     spot_size: float = np.pi / 4  # full cone angle, radians
     spot_blend: float = 0.15
+    soft_falloff: bool = True
 
 
 @dataclass
