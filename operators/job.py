@@ -193,9 +193,11 @@ def summarize(job) -> dict:
     skipped = _find(rep, "skipped")
     if isinstance(skipped, dict):
         skipped = [f"{k}: {v}" for k, v in skipped.items()]
+    skipped = [f"{s['what']} ({s['why']})" if isinstance(s, dict) and "what" in s else str(s)
+               for s in (skipped or [])]
     resp = _find(rep, "detector_response")
     if isinstance(resp, dict):
-        resp = [resp.get(k) for k in ("E_psi", "R_B")] if {"E_psi", "R_B"} <= set(resp) else list(resp.values())[:2]
+        resp = [resp.get("E_Psi"), resp.get("R_B")] if {"E_Psi", "R_B"} <= set(resp) else list(resp.values())[:2]
     return {
         "seconds": round(job.seconds, 3),
         "elements": _find(rep, "elements"),

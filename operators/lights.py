@@ -6,6 +6,7 @@ exposure (power x 2^exposure).
 """
 from __future__ import annotations
 
+import bpy
 import numpy as np
 
 from .export import is_render_visible, render_visible_collections
@@ -71,7 +72,7 @@ def export_world(scene, warn) -> np.ndarray:
     world = scene.world
     if world is None:
         return np.zeros(3)
-    tree = world.node_tree if getattr(world, "use_nodes", True) else None
+    tree = world.node_tree if _uses_nodes(world) else None
     if tree is None:
         return np.array(world.color[:3], dtype=np.float64)
     outs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld" and n.target in ("ALL", "CYCLES")]
@@ -88,3 +89,8 @@ def export_world(scene, warn) -> np.ndarray:
     if strength.is_linked:
         warn(f"world '{world.name}': background strength is linked; using its socket value")
     return np.array(col.default_value[:3], dtype=np.float64) * float(strength.default_value)
+
+
+def _uses_nodes(idblock) -> bool:
+    # Blender 5.0 always uses nodes and deprecates the flag.
+    return bpy.app.version >= (5, 0, 0) or bool(idblock.use_nodes)

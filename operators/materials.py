@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import bpy
 import numpy as np
 
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)  # Cycles' surface for faces without a material
@@ -96,7 +97,7 @@ def surface_of(mat, warn) -> Surface:
     """The diffuse surface a Cycles bake sees for ``mat`` (None = no material)."""
     if mat is None:
         return Surface(np.array(DEFAULT_ALBEDO), np.zeros(3))
-    if mat.node_tree is None or not getattr(mat, "use_nodes", True):
+    if mat.node_tree is None or not _uses_nodes(mat):
         return Surface(np.array(mat.diffuse_color[:3], dtype=np.float64), np.zeros(3))
     node = _output_surface_node(mat)
     kind = node.bl_idname if node is not None else None
@@ -169,3 +170,8 @@ def average_image(image: np.ndarray, uv_tris: np.ndarray, weights: np.ndarray, f
             out[zero, c] = (np.bincount(face, weights=tri_mean[:, c], minlength=nfaces)[zero] /
                             np.maximum(cnt[zero], 1))
     return out
+
+
+def _uses_nodes(idblock) -> bool:
+    # Blender 5.0 always uses nodes and deprecates the flag.
+    return bpy.app.version >= (5, 0, 0) or bool(idblock.use_nodes)

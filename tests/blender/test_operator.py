@@ -1,0 +1,170 @@
+"""bpy.ops.radiosity.bake() on small generated scenes: what it writes, and what it must not touch."""
+import json
+
+import bpy
+import numpy as np
+import pytest
+
+from helpers import QUICK, colors, configure, cornell, grid_mesh, lamp_over_floor, last_report, material, snapshot
+
+
+def test_enabled_with_documented_defaults(fresh):
+    s = bpy.context.scene.radiosity
+    assert hasattr(bpy.types, "RADIOSITY_OT_bake")
+    assert bpy.types.RADIOSITY_OT_bake.bl_options == {"REGISTER", "UNDO"}
+    assert (s.target, s.quantity, s.use_importance, s.attribute_name, s.domain, s.selection) == \
+        ("VERTEX_COLORS", "COMBINED", True, "Radiosity", "POINT", "SELECTED")
+    assert s.error_threshold > 0 and s.max_elements > 0 and s.time_limit == 0.0 and s.report_path == ""
+    assert hasattr(bpy.types, "RENDER_PT_radiosity_bake")
+
+
+def test_bake_writes_active_float_color_attribute(fresh, tmp_path):
+    objs = cornell()
+    configure(report_path=str(tmp_path / "report.json"))
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    for name, ob in objs.items():
+        if name == "camera":
+            continue
+        me = ob.data
+        a = me.color_attributes["Radiosity"]
+        assert (a.data_type, a.domain) == ("FLOAT_COLOR", "POINT")
+        assert me.color_attributes.active_color_name == "Radiosity"
+        assert me.color_attributes[me.color_attributes.render_color_index].name == "Radiosity"
+        c = colors(ob)
+        assert c.shape == (len(me.vertices), 4) and np.isfinite(c).all() and (c[:, :3] >= 0).all()
+        assert np.all(c[:, 3] == 1.0)
+        assert json.loads(me["radiosity_bake_attributes"]) == ["Radiosity"]
+    # The light's COMBINED value is its emitted radiance; the floor is lit.
+    from tests.scenes import cornell as cb
+    np.testing.assert_allclose(colors(objs["light"])[:, :3].mean(0), cb.LIGHT_COLOR * cb.LIGHT_STRENGTH, rtol=0.02)
+    assert colors(objs["floor"])[:, :3].mean() > 0.01
+    rep = last_report()
+    assert rep["objects"] == 8 and rep["elements"] > 0 and rep["links"] > 0 and rep["rays"] > 0
+    full = json.loads((tmp_path / "report.json").read_text())
+    assert full["summary"]["points"] == rep["points"] and "solver" in full
+
+
+def test_lighting_quantity_and_corner_domain(fresh):
+    floor, lamp = lamp_over_floor()
+    configure(quantity="LIGHTING", domain="CORNER", attribute_name="Lit")
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    a = floor.data.color_attributes["Lit"]
+    assert a.domain == "CORNER" and len(a.data) == len(floor.data.loops)
+    lit = colors(floor, "Lit")[:, :3]
+    # LIGHTING is irradiance / pi, independent of the floor's albedo 0.5; COMBINED would be half of it.
+    configure(quantity="COMBINED", domain="CORNER", attribute_name="Comb")
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    comb = colors(floor, "Comb")[:, :3]
+    np.testing.assert_allclose(comb, 0.5 * lit, rtol=0.05, atol=1e-4)
+    assert sorted(json.loads(floor.data["radiosity_bake_attributes"])) == ["Comb", "Lit"]
+
+
+def test_selection_bakes_only_selected_but_all_cast_light(fresh):
+    floor, lamp = lamp_over_floor()
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == floor)
+    configure()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert "Radiosity" in floor.data.color_attributes
+    assert "Radiosity" not in lamp.data.color_attributes
+    assert colors(floor)[:, :3].max() > 0
+    assert last_report()["objects"] == 1
+
+
+def test_rebake_is_idempotent(fresh):
+    objs = cornell()
+    configure()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    first = colors(objs["floor"]).copy()
+    n_attr = len(objs["floor"].data.attributes)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert len(objs["floor"].data.attributes) == n_attr
+    assert [a.name for a in objs["floor"].data.color_attributes] == ["Radiosity"]
+    np.testing.assert_array_equal(colors(objs["floor"]), first)
+
+
+def test_undo_restores_the_scene(fresh):
+    objs = cornell()
+    configure()
+    bpy.ops.ed.undo_push(message="scene built")  # the undo stack's first step cannot be undone to
+    bpy.ops.ed.undo_push(message="before bake")
+    before = snapshot()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert snapshot() != before
+    bpy.ops.ed.undo()
+    assert snapshot() == before
+    assert "Radiosity" not in bpy.data.objects["floor"].data.color_attributes
+
+
+def test_no_emitter_is_a_one_line_error(fresh):
+    grid_mesh("floor", mat=material("grey"))
+    configure()
+    before = snapshot()
+    with pytest.raises(RuntimeError, match="nothing emits light"):
+        bpy.ops.radiosity.bake()
+    assert snapshot() == before
+
+
+def test_no_camera_warns_and_bakes_view_independently(fresh):
+    floor, lamp = lamp_over_floor()
+    configure(use_importance=True)
+    assert bpy.context.scene.camera is None
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    rep = last_report()
+    assert rep["use_importance"] is False
+    assert any("no camera" in w for w in rep["warnings"])
+    assert "Radiosity" in floor.data.color_attributes
+
+
+def test_foreign_attribute_is_left_alone_unless_overwrite(fresh):
+    floor, lamp = lamp_over_floor()
+    mine = floor.data.color_attributes.new("Radiosity", "BYTE_COLOR", "CORNER")
+    mine.data.foreach_set("color", np.full(len(mine.data) * 4, 0.25, dtype=np.float32))
+    configure()
+    before = snapshot()
+    with pytest.raises(RuntimeError, match="did not create"):
+        bpy.ops.radiosity.bake()
+    assert snapshot() == before
+    configure(overwrite=True)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    a = floor.data.color_attributes["Radiosity"]
+    assert (a.data_type, a.domain) == ("FLOAT_COLOR", "POINT")
+
+
+def test_texture_target_says_not_supported(fresh):
+    lamp_over_floor()
+    configure(target="TEXTURE")
+    before = snapshot()
+    with pytest.raises(RuntimeError, match="not supported yet"):
+        bpy.ops.radiosity.bake()
+    assert snapshot() == before
+
+
+def test_cancel_leaves_the_scene_unchanged(fresh, mod):
+    """The modal path: a worker thread solves, the main thread cancels; nothing may be written."""
+    job = mod("operators.job")
+    cornell()
+    props = configure()
+    bpy.ops.ed.undo_push(message="before")
+    before = snapshot()
+    j = job.prepare(bpy.context, props)
+    seen = []
+    j.start()
+    # Cancel as soon as the solver has reported anything (the worker thread is running).
+    for _ in range(600):
+        seen += j.poll()
+        if seen:
+            break
+        j.wait(0.01)
+    j.cancel()
+    assert j.wait(10.0), "solver did not honour the cancel token within 10 s"
+    assert j.cancelled and j.result is None
+    with pytest.raises(job.BakeError, match="cancelled"):
+        job.finish(bpy.context, props, j)
+    assert snapshot() == before
+
+
+def test_invoke_without_window_runs_synchronously(fresh):
+    lamp_over_floor()
+    configure()
+    assert bpy.ops.radiosity.bake("INVOKE_DEFAULT") == {"FINISHED"}
