@@ -176,9 +176,17 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects) -> Exported:
     nvert = ntri = nface = npoint = 0
     nobjects = 0
 
+    # Curves, text and surfaces show up twice: as themselves and as a mesh instance they
+    # generate (parent = the curve). Keep the mesh instance, skip the object.
+    as_instances = {inst.parent.original.name_full for inst in depsgraph.object_instances
+                    if inst.is_instance and inst.parent is not None and inst.object.type == "MESH"
+                    and inst.parent.type in GEOMETRY_TYPES and inst.parent.type != "MESH"}
+
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type not in GEOMETRY_TYPES:
+            continue
+        if not inst.is_instance and obj.type != "MESH" and obj.original.name_full in as_instances:
             continue
         if inst.is_instance:
             parent = inst.parent

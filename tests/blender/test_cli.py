@@ -1,0 +1,54 @@
+"""The ``radiosity_bake`` CLI command, called as Blender would: handler(argv) -> exit code."""
+import json
+
+import bpy
+import pytest
+
+from helpers import colors, cornell, lamp_over_floor, snapshot
+
+
+@pytest.fixture
+def handler(mod):
+    return mod("operators.cli").handler
+
+
+def test_cli_bakes_reports_and_saves(fresh, handler, tmp_path, capsys):
+    objs = cornell()
+    report, out = tmp_path / "report.json", tmp_path / "out.blend"
+    code = handler(["--no-importance", "--error", "0.3", "--quantity", "lighting", "--report", str(report),
+                    "--output", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert "radiosity_bake: baked 'Radiosity' on 8 object(s)" in capsys.readouterr().out
+    s = bpy.context.scene.radiosity
+    assert (s.quantity, s.use_importance, s.error_threshold) == ("LIGHTING", False, pytest.approx(0.3))
+    assert json.loads(report.read_text())["summary"]["quantity"] == "LIGHTING"
+    assert out.exists() and bpy.data.filepath == ""  # saved as a copy
+    baked = colors(objs["floor"]).copy()
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    assert (colors(bpy.data.objects["floor"]) == baked).all()
+
+
+def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys):
+    cornell()
+    assert handler(["--time-limit", "5", "--error", "0.3", "--quiet"]) == 0
+    assert capsys.readouterr().out.count("\n") == 1  # only the closing line
+
+
+def test_cli_failure_is_one_line_and_nonzero(fresh, handler, capsys):
+    lamp_over_floor()
+    before = snapshot()
+    assert handler(["--target", "texture"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "not supported yet" in err
+    assert snapshot() == before
+
+
+def test_cli_no_emitter(fresh, handler, capsys):
+    bpy.ops.mesh.primitive_plane_add()
+    assert handler(["--no-importance"]) == 1
+    assert "nothing emits light" in capsys.readouterr().err
+
+
+def test_cli_bad_arguments(fresh, handler, capsys):
+    assert handler(["--quantity", "glossy"]) == 2
+    assert "invalid choice" in capsys.readouterr().err
