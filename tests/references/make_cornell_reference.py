@@ -87,6 +87,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--out", default=DEFAULT_OUT)
     ap.add_argument("--no-lighting", action="store_true", help="skip the DIFFUSE (lighting) bake")
+    ap.add_argument("--compare", metavar="REF", help="after baking, print the deviation from this reference npz")
     args = ap.parse_args(argv)
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -125,6 +126,25 @@ def main(argv=None):
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     np.savez_compressed(args.out, **data)
     print("wrote", args.out, os.path.getsize(args.out), "bytes", flush=True)
+    if args.compare:
+        for key in ("combined", "lighting"):
+            if key in data:
+                print(f"{key} vs {args.compare}: " + deviation_report(data, np.load(args.compare), key), flush=True)
+
+
+def deviation_report(test, ref, key="combined"):
+    """Relative RMS of ``test`` against ``ref`` over all vertices except the light (constant emission).
+
+    rel_rms: sqrt(mean(((t - r) / r)^2)) over vertices and RGB channels with r > 1e-6;
+    rel_l2: |t - r|_2 / |r|_2 (dominated by the bright ceiling spot over the light)."""
+    names = [str(n) for n in ref["object_names"]]
+    keep = ref["object_index"] != names.index("light")
+    t = np.asarray(test[key], float)[keep]
+    r = np.asarray(ref[key], float)[keep]
+    m = r > 1e-6
+    rel = (t[m] - r[m]) / r[m]
+    return (f"rel_rms {np.sqrt(np.mean(rel ** 2)) * 100:.3f} %, mean {rel.mean() * 100:+.3f} %, "
+            f"rel_l2 {np.linalg.norm(t - r) / np.linalg.norm(r) * 100:.3f} %, n {m.sum()}")
 
 
 if __name__ == "__main__":
