@@ -52,29 +52,49 @@ def _forward_fill(verts, valid):
     return np.take_along_axis(verts, filled[..., None], axis=1), any_valid
 
 
+def _contour(r: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Lambert's sum for vertex vectors r (N, K, 3) seen from points with normals (N, 3)."""
+    rn = np.roll(r, -1, axis=1)
+    cx = r[..., 1] * rn[..., 2] - r[..., 2] * rn[..., 1]
+    cy = r[..., 2] * rn[..., 0] - r[..., 0] * rn[..., 2]
+    cz = r[..., 0] * rn[..., 1] - r[..., 1] * rn[..., 0]
+    clen = np.sqrt(cx * cx + cy * cy + cz * cz)
+    dot = (r * rn).sum(axis=2)
+    gamma = np.arctan2(clen, dot)
+    proj = cx * normals[:, None, 0] + cy * normals[:, None, 1] + cz * normals[:, None, 2]
+    ok = clen > 1e-300
+    term = np.where(ok, gamma * proj / np.where(ok, clen, 1.0), 0.0)
+    return np.minimum(np.abs(term.sum(axis=1)) / (2 * np.pi), 1.0)
+
+
 def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """(N,) unoccluded form factor from the point x (with unit normal n) to the polygon.
 
     points, normals: (N, 3); poly: (N, K, 3) vertices in order (either winding).
     Only the part of the polygon in front of x counts.
     """
+    r = poly - points[:, None, :]
+    height = np.einsum("nkc,nc->nk", r, normals)
+    size = np.abs(r).max(axis=(1, 2))
+    # polygons well in front of the point need no clipping (the common case, and the fast one)
+    clear = height.min(axis=1) > 1e-9 * np.maximum(size, 1e-300)
+    out = np.zeros(len(points))
+    if clear.any():
+        out[clear] = _contour(r[clear], normals[clear])
+    rest = np.flatnonzero(~clear & (height.max(axis=1) > 0))
+    if len(rest):
+        out[rest] = _clipped(points[rest], normals[rest], poly[rest])
+    return out
+
+
+def _clipped(points, normals, poly):
     clipped, valid = clip_to_halfspace(points, normals, poly)
     r = clipped - points[:, None, :]
     size = np.linalg.norm(poly - poly.mean(axis=1, keepdims=True), axis=2).max(axis=1)
     rlen = np.linalg.norm(r, axis=2)
     valid &= rlen > _DEGENERATE * np.maximum(size, 1e-300)[:, None]
     verts, any_valid = _forward_fill(clipped, valid)
-    r = verts - points[:, None, :]
-    rn = np.roll(r, -1, axis=1)
-    c = np.cross(r, rn)
-    clen = np.linalg.norm(c, axis=2)
-    dot = np.einsum("nkc,nkc->nk", r, rn)
-    gamma = np.arctan2(clen, dot)
-    ok = clen > 1e-300
-    proj = np.einsum("nkc,nc->nk", c, normals)
-    term = np.where(ok, gamma * proj / np.where(ok, clen, 1.0), 0.0)
-    f = np.abs(term.sum(axis=1)) / (2 * np.pi)
-    return np.where(any_valid, np.minimum(f, 1.0), 0.0)
+    return np.where(any_valid, _contour(verts - points[:, None, :], normals), 0.0)
 
 
 def regular_polygon(centre, axis_u, axis_v, radius_u, radius_v, sides=48):

@@ -16,6 +16,7 @@ from .hierarchy import QUAD_BARY, Hierarchy
 
 PAIR_CHUNK = 1 << 15
 VIS_RAYS = 4
+FAR = 0.25  # size / distance below which a link uses the 1-point rule
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
 
 
@@ -60,11 +61,25 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     n = len(a)
     q = len(QUAD_BARY)
     xq = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[a])
-    nq = np.repeat(na * sa[:, None], q, axis=0)
-    f = point_polygon(xq.reshape(-1, 3), nq, np.repeat(tb, q, axis=0)).reshape(n, q)
-    g0 = h.area[a] * f.mean(axis=1) * live
-    # quadrature error: the 4-point rule against its own centre point (the 1-point rule)
-    dg0 = h.area[a] * np.abs(f.mean(axis=1) - f[:, 3]) * live
+    side_na = na * sa[:, None]
+    # far pairs: the centre point alone (1-point rule, error ~ (size/distance)^2)
+    ratio = size / np.maximum(np.linalg.norm(cb - ca, axis=1), 1e-300)
+    far = ratio < FAR
+    f_mean = np.zeros(n)
+    dg0 = np.zeros(n)
+    fi = np.flatnonzero(far & live)
+    if len(fi):
+        f_c = point_polygon(xq[fi, 3], side_na[fi], tb[fi])
+        f_mean[fi] = f_c
+        dg0[fi] = h.area[a[fi]] * f_c * ratio[fi] ** 2
+    ni = np.flatnonzero(~far & live)
+    if len(ni):
+        f = point_polygon(xq[ni].reshape(-1, 3), np.repeat(side_na[ni], q, axis=0),
+                          np.repeat(tb[ni], q, axis=0)).reshape(-1, q)
+        f_mean[ni] = f.mean(axis=1)
+        # quadrature error: the 4-point rule against its own centre point (the 1-point rule)
+        dg0[ni] = h.area[a[ni]] * np.abs(f_mean[ni] - f[:, 3])
+    g0 = h.area[a] * f_mean
     vis = np.ones(n)
     test = np.flatnonzero(g0 > 0)
     if len(test):
@@ -87,29 +102,35 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     return Links(i[keep], j[keep], si[keep], sj[keep], G[keep], dG[keep])
 
 
+def concat(parts) -> Links:
+    if not parts:
+        return Links.empty()
+    return Links(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("i", "j", "si", "sj", "G", "dG")))
+
+
 def evaluate(h: Hierarchy, i: np.ndarray, j: np.ndarray, caster, rng, reporter=None) -> Links:
-    out = Links.empty()
+    parts = []
     for s in range(0, len(i), PAIR_CHUNK):
-        out.extend(_evaluate_chunk(h, i[s:s + PAIR_CHUNK], j[s:s + PAIR_CHUNK], caster, rng))
+        parts.append(_evaluate_chunk(h, i[s:s + PAIR_CHUNK], j[s:s + PAIR_CHUNK], caster, rng))
         if reporter is not None:
             reporter.check()
-    return out
+    return concat(parts)
 
 
 def initial_links(h: Hierarchy, caster, rng, reporter=None, on_progress=None) -> Links:
     """Every pair of input triangles (i < j), streamed in row blocks; O(k^2), see clustering."""
     n = h.n_roots
-    out = Links.empty()
+    parts = []
     rows_per_block = max(1, PAIR_CHUNK // max(n, 1))
     for r0 in range(0, n, rows_per_block):
         rows = np.arange(r0, min(n, r0 + rows_per_block))
         i = np.repeat(rows, n)
         j = np.tile(np.arange(n), len(rows))
         keep = j > i
-        out.extend(evaluate(h, i[keep], j[keep], caster, rng, reporter))
+        parts.append(evaluate(h, i[keep], j[keep], caster, rng, reporter))
         if on_progress is not None:
             on_progress(min(1.0, (r0 + len(rows)) * (2 * n - r0 - len(rows)) / max(n * n, 1)))
-    return out
+    return concat(parts)
 
 
 def link_errors(links: Links, rho_node, psi_density, b_node):

@@ -1,0 +1,56 @@
+"""Closed-form form factors. Tolerance 1e-3 absolute (the issue's bar); the contour
+formula itself is exact, the residual is the receiver quadrature."""
+import numpy as np
+import pytest
+
+from scenes import Builder
+from solver.formfactor import point_polygon, regular_polygon
+from solver.hierarchy import Hierarchy
+from solver.linking import initial_links
+from solver.visibility import RayCaster
+
+
+def area_average(src, n=100, plane_z=0.0):
+    u = (np.arange(n) + 0.5) / n
+    X, Y = np.meshgrid(u, u)
+    pts = np.stack([X.ravel(), Y.ravel(), np.full(X.size, plane_z)], 1)
+    nrm = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+    return point_polygon(pts, nrm, np.broadcast_to(src, (len(pts),) + src.shape)).mean()
+
+
+@pytest.mark.parametrize("gap,expected", [(0.1, 0.826995), (1.0, 0.199825), (10.0, 0.003162)])
+def test_parallel_unit_squares(gap, expected):
+    src = np.array([[0, 0, gap], [1, 0, gap], [1, 1, gap], [0, 1, gap]], float)
+    assert abs(area_average(src) - expected) < 1e-3
+
+
+def test_perpendicular_squares_sharing_an_edge():
+    src = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], float)
+    assert abs(area_average(src) - 0.200044) < 1e-3
+
+
+@pytest.mark.parametrize("radius,height", [(0.5, 1.0), (2.0, 0.3), (0.1, 5.0)])
+def test_differential_area_to_coaxial_disk(radius, height):
+    disk = regular_polygon(np.array([0, 0, height]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), radius, radius,
+                           sides=256)
+    f = point_polygon(np.zeros((1, 3)), np.array([[0, 0, 1.0]]), disk[None])[0]
+    assert abs(f - radius ** 2 / (height ** 2 + radius ** 2)) < 1e-3
+
+
+def test_polygon_crossing_the_tangent_plane_is_clipped():
+    # a vertical square centred on the point's plane: only its upper half counts
+    sq = np.array([[-1, 1, -1], [1, 1, -1], [1, 1, 1], [-1, 1, 1]], float)
+    top = np.array([[-1, 1, 0], [1, 1, 0], [1, 1, 1], [-1, 1, 1]], float)
+    p, n = np.zeros((1, 3)), np.array([[0, 0, 1.0]])
+    assert point_polygon(p, n, sq[None])[0] == pytest.approx(point_polygon(p, n, top[None])[0], abs=1e-12)
+
+
+def test_closure_of_a_cube():
+    """Sum_j F_ij = 1 within 1e-3 from each face of a closed unit cube (links with visibility)."""
+    s = Builder().box((0, 0, 0), (1, 1, 1), n=1).scene()
+    h = Hierarchy(s.vertices[s.triangles])
+    links = initial_links(h, RayCaster(s.vertices, s.triangles), np.random.default_rng(0))
+    g = np.bincount(links.i, links.G, len(h)) + np.bincount(links.j, links.G, len(h))
+    face = s.triangle_face
+    per_face = np.bincount(face, g) / np.bincount(face, h.area)
+    assert np.abs(per_face - 1).max() < 1e-3

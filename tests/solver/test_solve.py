@@ -1,0 +1,88 @@
+"""Furnace, adjoint identity, occlusion, error falling with the threshold."""
+import time
+
+import numpy as np
+import pytest
+
+from scenes import Builder, camera, centroid_points, vertex_points
+from solver import BakePoints, SceneError, Settings, bake
+from solver.formfactor import point_polygon
+
+
+@pytest.mark.parametrize("rho", [0.5, 0.9, 0.99, 0.999])
+def test_furnace(rho, record_property):
+    """Closed box, uniform E and rho: B = E / (1 - rho) within 0.1 % (issue 2 and 6)."""
+    s = Builder().box((0, 0, 0), (1, 1, 1), n=2, rho=(rho,) * 3, emit=(1.0, 1.0, 1.0)).scene()
+    t0 = time.perf_counter()
+    r = bake(s, vertex_points(s), Settings(use_importance=False))
+    seconds = time.perf_counter() - t0
+    expected = 1.0 / (1.0 - rho)  # outgoing radiance L = B / pi with E = pi * 1
+    assert np.all(np.isfinite(r.combined))
+    assert np.abs(r.combined / expected - 1).max() < 1e-3
+    it = r.report["iterations"][-1]["cg_iterations"]
+    record_property("furnace", f"rho={rho}: CG iterations {it}, {seconds:.2f} s")
+    print(f"furnace rho={rho}: CG iterations {it}, {seconds:.2f} s")
+
+
+def test_reflectance_above_one_is_clamped_with_a_warning():
+    s = Builder().box((0, 0, 0), (1, 1, 1), n=1, rho=(1.2, 1.0, 0.5), emit=(1.0, 1.0, 1.0)).scene()
+    events = []
+    r = bake(s, centroid_points(s), Settings(use_importance=False), on_event=events.append)
+    assert any(e.kind == "WARN" and "clamped" in e.message for e in events)
+    assert np.all(np.isfinite(r.combined)) and r.combined.max() <= 1 / (1 - 0.999) * 1.001
+
+
+def test_adjoint_identity():
+    """<E, Psi> = <R, B> on one hierarchy to 1e-6 relative (CG tolerance 1e-11)."""
+    b = Builder().box((0, 0, 0), (2, 1, 1), n=3, rho=(0.7, 0.5, 0.3))
+    b.grid((0.8, 0.3, 0.99), (0.4, 0, 0), (0, 0.4, 0), n=1, rho=(0, 0, 0), emit=(5.0, 5.0, 5.0))
+    s = b.scene(detectors=[camera((0.2, 0.2, 0.5), (2, 1, 0.3), res=(48, 48))])
+    r = bake(s, centroid_points(s), Settings(error_threshold=0.05))
+    d = r.report["detector_response"]
+    assert d["R_B"] > 0
+    assert d["relative_difference"] < 1e-6
+    for it in r.report["iterations"]:
+        assert abs(it["response_rb"] - it["response_epsi"]) <= 1e-6 * it["response_rb"]
+
+
+def test_blocker_hides_half_the_emitter():
+    """An opaque square under half of an emitter: irradiance below it is the form factor
+    to the other half alone (exact contour), within 2 % (shadow-ray stratification)."""
+    b = Builder()
+    b.grid((0, 0, 1.0), (0, 1, 0), (1, 0, 0), n=1, rho=(0, 0, 0), emit=(1.0, 1.0, 1.0))  # faces down
+    b.grid((0, 0, 0.9), (0.5, 0, 0), (0, 1, 0), n=1, rho=(0, 0, 0))  # blocker under the x < 0.5 half
+    b.grid((-2, -2, 0), (4, 0, 0), (0, 4, 0), n=4, rho=(0.0, 0.0, 0.0))
+    s = b.scene()
+    pts = np.array([[0.25, 0.5, 0.0], [0.4, 0.3, 0.0]])
+    tri = np.full(2, len(s.triangles) - 1)
+    r = bake(s, BakePoints(pts, np.tile([0, 0, 1.0], (2, 1)), tri), Settings(use_importance=False))
+    open_half = np.array([[0.5, 0, 1.0], [1, 0, 1.0], [1, 1, 1.0], [0.5, 1, 1.0]])
+    f = point_polygon(pts, np.tile([0, 0, 1.0], (2, 1)), np.broadcast_to(open_half, (2, 4, 3)))
+    np.testing.assert_allclose(r.lighting[:, 0], f, rtol=0.02)
+
+
+def test_error_falls_with_the_threshold():
+    """A box lit by one wall: the baked values' error against a fine bake falls as epsilon falls."""
+    b = Builder().box((0, 0, 0), (1, 1, 1), n=3, rho=(0.7, 0.7, 0.7))
+    b.grid((0.3, 0.3, 0.999), (0, 0.4, 0), (0.4, 0, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
+    s = b.scene()
+    pts = centroid_points(s)
+    ref = bake(s, pts, Settings(use_importance=False, error_threshold=0.002)).combined
+    errs = []
+    for eps in (0.5, 0.1, 0.02):
+        c = bake(s, pts, Settings(use_importance=False, error_threshold=eps)).combined
+        errs.append(np.sqrt(np.mean((c - ref) ** 2)) / np.sqrt(np.mean(ref ** 2)))
+    assert errs[0] >= errs[1] >= errs[2], errs
+
+
+def test_nothing_emits_is_a_clear_error():
+    s = Builder().box((0, 0, 0), (1, 1, 1)).scene()
+    with pytest.raises(SceneError, match="nothing emits light"):
+        bake(s, centroid_points(s))
+
+
+@pytest.mark.parametrize("bad", [dict(error_threshold=-1), dict(max_elements=0), dict(time_limit=-2)])
+def test_invalid_settings_fail_before_any_work(bad):
+    s = Builder().box((0, 0, 0), (1, 1, 1), emit=(1, 1, 1)).scene()
+    with pytest.raises(SceneError):
+        bake(s, centroid_points(s), Settings(**bad))
