@@ -4,7 +4,7 @@ import json
 import bpy
 import pytest
 
-from helpers import colors, cornell, lamp_over_floor, snapshot
+from bl_helpers import colors, cornell, lamp_over_floor, snapshot
 
 
 @pytest.fixture

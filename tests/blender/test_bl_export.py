@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from mathutils import Matrix
 
-from helpers import grid_mesh, material
+from bl_helpers import grid_mesh, material
 
 
 def export_all(mod, bake=None):

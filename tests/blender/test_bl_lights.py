@@ -15,7 +15,7 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import colors, configure
+from bl_helpers import colors, configure
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CASES = sorted(glob.glob(os.path.join(ROOT, "tests", "data", "lights", "*.npz")))

@@ -5,7 +5,7 @@ import bpy
 import numpy as np
 import pytest
 
-from helpers import QUICK, colors, configure, cornell, grid_mesh, lamp_over_floor, last_report, material, snapshot
+from bl_helpers import QUICK, colors, configure, cornell, grid_mesh, lamp_over_floor, last_report, material, snapshot
 
 
 def test_enabled_with_documented_defaults(fresh):
