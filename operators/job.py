@@ -237,6 +237,9 @@ def finish(context, props, job) -> dict:
             continue
         vals = writers.to_domain(values[t.start:t.stop], t.corner_vertex, t.num_vertices, job.info["domain"])
         writers.write_color_attribute(obj.data, job.info["attribute"], job.info["domain"], vals)
+    if props.use_preview_material:
+        from . import preview
+        preview.set_preview(context.view_layer, True, job.info["attribute"])
     props.last_report = json.dumps(summary, default=_json_default)
     return summary
 

@@ -25,6 +25,7 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
             col.prop(s, "attribute_name")
             col.prop(s, "domain")
             col.prop(s, "overwrite")
+            col.prop(s, "use_preview_material")
 
         col = layout.column(heading="Camera")
         col.prop(s, "use_importance")

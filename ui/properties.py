@@ -4,6 +4,11 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, P
                        StringProperty)
 
 
+def _preview_changed(self, context):
+    from ..operators import preview
+    preview.set_preview(context.view_layer, self.use_preview_material, self.attribute_name)
+
+
 class RadiositySettings(bpy.types.PropertyGroup):
     target: EnumProperty(
         name="Target",
@@ -53,6 +58,10 @@ class RadiositySettings(bpy.types.PropertyGroup):
         default="POINT")
     overwrite: BoolProperty(name="Overwrite", default=False,
                             description="Replace an attribute of the same name this add-on did not create")
+    use_preview_material: BoolProperty(
+        name="Preview Material", default=False, update=_preview_changed,
+        description="Render every object with the baked attribute as emission (a view-layer material override; "
+                    "off restores the scene's materials)")
     report_path: StringProperty(name="Report", default="", subtype="FILE_PATH",
                                 description="Optional JSON file for the run report")
     last_report: StringProperty(name="Last Report", default="", options={"HIDDEN"},

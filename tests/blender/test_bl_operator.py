@@ -168,3 +168,17 @@ def test_invoke_without_window_runs_synchronously(fresh):
     lamp_over_floor()
     configure()
     assert bpy.ops.radiosity.bake("INVOKE_DEFAULT") == {"FINISHED"}
+
+
+def test_preview_material_is_a_reversible_override(fresh):
+    floor, lamp = lamp_over_floor()
+    configure(use_preview_material=True)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    vl = bpy.context.view_layer
+    mat = vl.material_override
+    assert mat is not None and mat.name == "Radiosity Preview"
+    attr = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeAttribute")
+    assert attr.attribute_name == "Radiosity"
+    assert floor.data.materials[0].name == "grey"  # the scene's own materials are untouched
+    bpy.context.scene.radiosity.use_preview_material = False
+    assert vl.material_override is None
