@@ -80,6 +80,9 @@ def cases():
     c = []
     c.append(_case("point", type="POINT", position=[0.6, -0.4, 0.9], color=[1.0, 0.9, 0.7],
                    power=800.0, radius=0.5, use_soft_falloff=True))
+    # Same light with Soft Falloff off: Cycles treats it as a uniformly emitting sphere.
+    c.append(_case("point_hard", type="POINT", position=[0.6, -0.4, 0.9], color=[1.0, 0.9, 0.7],
+                   power=800.0, radius=0.5, use_soft_falloff=False))
     c.append(_case("spot", type="SPOT", position=[-1.2, 0.5, 1.5], direction=[0.45, -0.2, -0.87],
                    color=[0.9, 1.0, 0.8], power=1500.0, radius=0.25, spot_size=math.radians(70.0),
                    spot_blend=0.4, use_soft_falloff=True))
@@ -109,6 +112,10 @@ def cases():
             k["axes"] = frame_from_direction(d).T.tolist()  # rows: x, y, z axis (world)
         k["albedo"] = ALBEDO
     return c
+
+
+def _by_name(name):
+    return next(k for k in cases() if k["name"] == name)
 
 
 def _emitter_quad():
@@ -497,7 +504,7 @@ def experiments(samples=4096, seed=11):
         return r, r["positions"], r["normals"]
 
     print("== point, soft falloff ON (Blender default): disk facing the point, E = P cos/(4 pi (d^2+r^2))")
-    k = dict(cases()[0])
+    k = dict(_by_name("point"))
     r, P, N = run(k)
     compare("soft: disk model", r["lighting"], model_rgb(k, P, N, sphere=False))
     compare("soft: sphere model", r["lighting"], model_rgb(k, P, N, sphere=True))
@@ -526,7 +533,7 @@ def experiments(samples=4096, seed=11):
     compare("r=0 point", r["lighting"], model_rgb(k4, P, N))
 
     print("== spot: smoothstep in cosine space, per direction from the light's surface")
-    ks = dict(cases()[1])
+    ks = dict(_by_name("spot"))
     r, P, N = run(ks)
     a = P - np.asarray(ks["position"])
     a /= np.linalg.norm(a, axis=1, keepdims=True)
@@ -555,7 +562,7 @@ def experiments(samples=4096, seed=11):
     compare("spot r=0", r["lighting"], model_rgb(ks3, P, N))
 
     print("== sun: radiance S/(pi sin^2(angle/2)) over the cone; E(normal) = S")
-    ku = dict(cases()[2])
+    ku = dict(_by_name("sun"))
     for elev_deg in (40.0, 3.0):
         e = math.radians(elev_deg)
         d = [-math.cos(e) * 0.8, -math.cos(e) * 0.6, -math.sin(e)]
@@ -569,7 +576,7 @@ def experiments(samples=4096, seed=11):
     compare("sun angle 0", r["lighting"], model_rgb(kk, P, N))
 
     print("== area: one-sided; L = P/(pi A)")
-    ka = dict(cases()[3])
+    ka = dict(_by_name("area_square"))
     d = -np.asarray(ka["direction"])
     kb = dict(ka, direction=d.tolist(), axes=frame_from_direction(d).T.tolist())
     r, P, N = run(kb, combined=False)
@@ -581,7 +588,7 @@ def experiments(samples=4096, seed=11):
         r, P, N = run(kg, combined=False)
         compare(f"area {shape} low/grazing", r["lighting"], model_rgb(kg, P, N))
     print("== mesh emitter: both sides, emission strength = radiance")
-    km = dict(cases()[8])
+    km = dict(_by_name("mesh_emitter"))
     r1, P, N = run(km)
     q = np.asarray(km["quad"])[::-1].tolist()
     r2, _, _ = run(dict(km, quad=q))
@@ -598,14 +605,14 @@ def experiments(samples=4096, seed=11):
     print("  emitter EMIT bake:", emit_only["Emitter"].mean(axis=0))
 
     print("== COMBINED on a grey plane lit by the sun: albedo * E/pi")
-    r, P, N = run(dict(cases()[2]))
+    r, P, N = run(dict(_by_name("sun")))
     compare("combined / lighting", r["combined"], ALBEDO * r["lighting"])
 
 
 def experiments_alternatives(samples=4096, seed=13):
     """Second batch: alternatives that the first batch could not exclude cleanly."""
     print("== spot r=0: smoothstep in cosine space vs in angle")
-    ks = dict(cases()[1], radius=0.0)
+    ks = dict(_by_name("spot"), radius=0.0)
     r = run_case(ks, samples, seed, combined=False)
     P, N = r["positions"], r["normals"]
     a = P - np.asarray(ks["position"])
@@ -625,7 +632,7 @@ def experiments_alternatives(samples=4096, seed=13):
         compare("  blend zone only", r["lighting"][zone], (base * att)[zone][:, None] * col, floor_frac=0.0)
 
     print("== area facing away from the plane (tilted): one-sided vs two-sided")
-    ka = dict(cases()[3])
+    ka = dict(_by_name("area_square"))
     d = -np.asarray(ka["direction"])
     kb = dict(ka, direction=d.tolist(), axes=frame_from_direction(d).T.tolist())
     r = run_case(kb, samples, seed, combined=False)
@@ -639,7 +646,7 @@ def experiments_alternatives(samples=4096, seed=13):
     compare("area away: one-sided model", r["lighting"], (one / np.pi)[:, None] * np.asarray(kb["color"]))
     compare("area away: two-sided model", r["lighting"], (two / np.pi)[:, None] * np.asarray(kb["color"]))
     print("== area square: L = P/(pi A) vs P/A, P/(4A)")
-    ka = dict(cases()[3])
+    ka = dict(_by_name("area_square"))
     r = run_case(ka, samples, seed, combined=False)
     m = model_rgb(ka, r["positions"], r["normals"])
     for label, f in (("P/(pi A) (model)", 1.0), ("P/A", np.pi), ("P/(4A)", np.pi / 4)):
