@@ -22,7 +22,6 @@ venv: $(VENV)/.stamp-bpy-$(BPY_VERSION)
 
 $(VENV)/.stamp-bpy-$(BPY_VERSION):
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "bpy==$(BPY_VERSION)" $(REQUIREMENTS)
 	touch $@
 
@@ -30,7 +29,6 @@ venv-bpy42: $(VENV42)/.stamp-bpy-$(BPY42_VERSION)
 
 $(VENV42)/.stamp-bpy-$(BPY42_VERSION):
 	$(PYTHON) -m venv $(VENV42)
-	$(VENV42)/bin/python -m pip install --quiet --upgrade pip
 	$(VENV42)/bin/python -m pip install --quiet "bpy==$(BPY42_VERSION)" $(REQUIREMENTS)
 	touch $@
 

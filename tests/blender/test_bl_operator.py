@@ -182,3 +182,41 @@ def test_preview_material_is_a_reversible_override(fresh):
     assert floor.data.materials[0].name == "grey"  # the scene's own materials are untouched
     bpy.context.scene.radiosity.use_preview_material = False
     assert vl.material_override is None
+
+
+class _Layout:
+    """Stands in for UILayout (no window in background mode): records the properties drawn."""
+
+    def __init__(self, log):
+        self.__dict__["log"] = log
+
+    def __setattr__(self, name, value):
+        pass
+
+    def __getattr__(self, name):
+        def call(*args, **kw):
+            if name == "prop":
+                self.log.append(args[1])
+            elif name == "label":
+                self.log.append(kw.get("text", ""))
+            return _Layout(self.log)
+        return call
+
+
+def test_panel_draws_settings_and_last_bake_figures(fresh):
+    lamp_over_floor()
+    configure()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    log = []
+    panel = bpy.types.RENDER_PT_radiosity_bake
+
+    class Self:
+        layout = _Layout(log)
+
+    panel.draw(Self(), bpy.context)
+    for prop in ("target", "quantity", "use_importance", "error_threshold", "max_elements", "time_limit",
+                 "attribute_name", "domain", "report_path"):
+        assert prop in log
+    for label in ("Time", "Elements", "Links", "Rays", "Estimated error", "Detector response"):
+        assert label in log
+    assert any(str(x).startswith("Skipped:") for x in log)
