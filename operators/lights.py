@@ -46,11 +46,13 @@ def export_lights(depsgraph, scene, view_layer, warn):
         color = _color(light)
         if getattr(light, "normalize", True) is False:
             warn(f"light '{obj.name}': 'Normalize' is off; exported as if it were on")
+        # Blender 4.0+: "Soft Falloff" (on by default) makes a point/spot a disk facing the receiver.
+        soft = bool(getattr(light, "use_soft_falloff", True))
         if light.type == "POINT":
-            out.append(PointLight(pos, color * light.energy, float(light.shadow_soft_size)))
+            out.append(PointLight(pos, color * light.energy, float(light.shadow_soft_size), soft_falloff=soft))
         elif light.type == "SPOT":
             out.append(SpotLight(pos, down, color * light.energy, float(light.shadow_soft_size),
-                                 float(light.spot_size), float(light.spot_blend)))
+                                 float(light.spot_size), float(light.spot_blend), soft_falloff=soft))
         elif light.type == "SUN":
             out.append(SunLight(down, color * light.energy, float(light.angle)))
         elif light.type == "AREA":

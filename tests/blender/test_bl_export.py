@@ -198,8 +198,10 @@ def test_lights_in_world_space_with_raw_parameters(fresh, mod):
     _light("p", "POINT", Matrix.Translation((1, 2, 3)), energy=100, shadow_soft_size=0.3, color=(1, 0.5, 0.25))
     _light("s", "SPOT", Matrix.Translation((0, 0, 2)) @ rot, energy=50, spot_size=1.0, spot_blend=0.2)
     _light("u", "SUN", rot, energy=3.0, angle=0.1)
-    _light("a", "AREA", Matrix.Translation((0, 0, 1)) @ Matrix.Diagonal((2, 3, 1, 1)), energy=40,
-           shape="RECTANGLE", size=0.5, size_y=0.25, exposure=1.0)
+    has_exposure = hasattr(bpy.types.Light, "bl_rna") and "exposure" in bpy.types.Light.bl_rna.properties
+    extra = {"exposure": 1.0} if has_exposure else {}  # Light.exposure is new in Blender 4.3
+    _light("a", "AREA", Matrix.Translation((0, 0, 1)) @ Matrix.Diagonal((2, 3, 1, 1)),
+           energy=40 if has_exposure else 80, shape="RECTANGLE", size=0.5, size_y=0.25, **extra)
     h = _light("h", "POINT", Matrix(), energy=10)
     h.hide_render = True
     ctx = bpy.context
@@ -217,7 +219,7 @@ def test_lights_in_world_space_with_raw_parameters(fresh, mod):
     np.testing.assert_allclose(u.direction, [0, 1, 0], atol=1e-6)
     np.testing.assert_allclose(u.strength, [3, 3, 3])
     assert u.angle == pytest.approx(0.1)
-    np.testing.assert_allclose(a.power, [80, 80, 80])  # exposure 1 doubles it
+    np.testing.assert_allclose(a.power, [80, 80, 80])  # exposure 1 doubles 40 W
     assert (a.shape, a.size_x, a.size_y) == ("RECTANGLE", pytest.approx(1.0), pytest.approx(0.75))
     np.testing.assert_allclose(a.axes, [[1, 0, 0], [0, 1, 0], [0, 0, -1]], atol=1e-12)
 
