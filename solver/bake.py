@@ -234,12 +234,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 budget_hit = True
                 break
             chosen = chosen[np.argsort(-err[chosen])]
-            big = np.where(h.area[links.i[chosen]] >= h.area[links.j[chosen]], links.i[chosen], links.j[chosen])
+            big = np.concatenate([links.i[chosen], links.j[chosen]])  # upper bound on elements split
             uniq, first = np.unique(big, return_index=True)
             if 4 * len(uniq) > room:  # keep the worst links whose splits fit in the budget
                 rank = np.empty(len(uniq), dtype=np.int64)
                 rank[np.argsort(first)] = np.arange(len(uniq))
-                chosen = chosen[rank[np.searchsorted(uniq, big)] < room // 4]
+                keep = rank[np.searchsorted(uniq, big)] < room // 4
+                chosen = chosen[keep[:len(chosen)] & keep[len(chosen):]]
                 budget_hit = True
             new, keep, fresh = refine(h, links, chosen, caster, rng, total_area, rep)
             if len(fresh) == 0:

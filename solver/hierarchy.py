@@ -63,6 +63,7 @@ class Hierarchy:
         n = len(triangles)
         self.tri = np.asarray(triangles, dtype=np.float64)
         self.area, self.normal, self.centroid = triangle_frames(self.tri)
+        self.size = self._longest_edge(self.tri)  # (N,) longest edge, metres
         self.parent = np.full(n, -1, dtype=np.int64)
         self.child = np.full(n, -1, dtype=np.int64)  # first of four children, -1 for a leaf
         self.level = np.zeros(n, dtype=np.int16)
@@ -72,10 +73,8 @@ class Hierarchy:
     def __len__(self):
         return len(self.area)
 
-    @property
-    def size(self):
-        """(N,) longest edge, metres."""
-        t = self.tri
+    @staticmethod
+    def _longest_edge(t):
         return np.max(np.linalg.norm(t - np.roll(t, 1, axis=1), axis=2), axis=1)
 
     def subdivide(self, ids: np.ndarray) -> np.ndarray:
@@ -91,6 +90,7 @@ class Hierarchy:
             self.area = np.concatenate([self.area, area])
             self.normal = np.concatenate([self.normal, normal])
             self.centroid = np.concatenate([self.centroid, centroid])
+            self.size = np.concatenate([self.size, np.repeat(self.size[new] / 2, 4)])
             self.parent = np.concatenate([self.parent, np.repeat(new, 4)])
             self.child = np.concatenate([self.child, np.full(4 * len(new), -1, dtype=np.int64)])
             self.level = np.concatenate([self.level, np.repeat(self.level[new] + 1, 4).astype(np.int16)])

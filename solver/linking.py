@@ -45,6 +45,13 @@ class Links:
         return Links(self.i[keep], self.j[keep], self.si[keep], self.sj[keep], self.G[keep], self.dG[keep])
 
 
+def straddles(h: Hierarchy, e, plane_of):
+    """(N,) bool: does element e have vertices clearly on both sides of plane_of's plane?"""
+    d = np.einsum("nkc,nc->nk", h.tri[e] - h.centroid[plane_of][:, None], h.normal[plane_of])
+    tol = 1e-6 * h.size[e][:, None]
+    return ((d > tol).any(axis=1)) & ((d < -tol).any(axis=1))
+
+
 def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     swap = h.area[i] > h.area[j]  # integrate over the smaller element, exactly over the larger
     a = np.where(swap, j, i)
@@ -93,7 +100,10 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
         vis[test] = ok.reshape(-1, VIS_RAYS).mean(axis=1)
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
-    dG = dg0 * vis + g0 * partial * 0.5
+    # an element across the other's plane sends to (or sees) both of its sides, which one
+    # link cannot hold: flag it with its whole throughput so refinement splits it
+    across = straddles(h, b, a) | straddles(h, a, b)
+    dG = dg0 * vis + g0 * partial * 0.5 + G * across
     side_a = (sa < 0).astype(np.int8)
     side_b = (sb < 0).astype(np.int8)
     si = np.where(swap, side_b, side_a)
@@ -148,13 +158,15 @@ def link_errors(links: Links, rho_node, psi_density, b_node):
 
 
 def refine(h: Hierarchy, links: Links, chosen: np.ndarray, caster, rng, total_area, reporter=None):
-    """Replace the chosen links by links to the children of their larger element.
+    """Replace the chosen links by links to the children of one of their elements.
 
     Returns (new Links, kept mask over the old links, ids of newly split elements).
     Links whose elements are both at the minimum size stay as they are.
     """
     i, j = links.i[chosen], links.j[chosen]
-    split_i = h.area[i] >= h.area[j]
+    # split the larger element, or the one lying across the other's plane
+    across_i, across_j = straddles(h, i, j), straddles(h, j, i)
+    split_i = np.where(across_i != across_j, across_i, h.area[i] >= h.area[j])
     big = np.where(split_i, i, j)
     ok = h.area[big] > MIN_RELATIVE_AREA * total_area
     chosen, i, j, split_i, big = chosen[ok], i[ok], j[ok], split_i[ok], big[ok]

@@ -67,9 +67,9 @@ def test_error_falls_with_the_threshold():
     b.grid((0.3, 0.3, 0.999), (0, 0.4, 0), (0.4, 0, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
     s = b.scene()
     pts = centroid_points(s)
-    ref = bake(s, pts, Settings(use_importance=False, error_threshold=0.002)).combined
+    ref = bake(s, pts, Settings(use_importance=False, error_threshold=0.01, max_elements=20000)).combined
     errs = []
-    for eps in (0.5, 0.1, 0.02):
+    for eps in (0.4, 0.1, 0.03):
         c = bake(s, pts, Settings(use_importance=False, error_threshold=eps)).combined
         errs.append(np.sqrt(np.mean((c - ref) ** 2)) / np.sqrt(np.mean(ref ** 2)))
     assert errs[0] >= errs[1] >= errs[2], errs

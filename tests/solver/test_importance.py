@@ -1,0 +1,53 @@
+"""Importance does its job: a camera in one room of two makes the solver work there."""
+import numpy as np
+
+from scenes import Builder, camera, centroid_points
+from solver import Settings, bake
+
+
+def two_rooms():
+    """Rooms x in [0,1] (seen) and [1,2] (unseen), joined by a door in the wall x = 1;
+    each has a light under its ceiling."""
+    b = Builder()
+    b.box((0, 0, 0), (2, 1, 1), n=4, rho=(0.6, 0.6, 0.6))
+    # the dividing wall at x = 1 from 4 x 4 cells, two-sided, with a 2-cell door at the bottom middle
+    cells = 4
+    for iy in range(cells):
+        for iz in range(cells):
+            if iy in (1, 2) and iz in (0, 1):
+                continue
+            b.grid((1.0, iy / cells, iz / cells), (0, 1 / cells, 0), (0, 0, 1 / cells), n=1, rho=(0.6, 0.6, 0.6))
+    for x0 in (0.4, 1.4):
+        b.grid((x0, 0.4, 0.98), (0, 0.2, 0), (0.2, 0, 0), n=1, rho=(0, 0, 0), emit=(20.0, 20.0, 20.0))
+    cam = camera((0.1, 0.1, 0.5), (0.6, 0.9, 0.4), res=(64, 64), lens=20.0)
+    return b.scene(detectors=[cam])
+
+
+def test_elements_concentrate_in_the_seen_room():
+    s = two_rooms()
+    pts = centroid_points(s)
+    on = bake(s, pts, Settings(use_importance=True, error_threshold=0.02, max_elements=6000))
+    h = on.hierarchy
+    leaves = h.leaves()
+    x = h.centroid[leaves, 0]
+    seen, unseen = (x < 0.999).sum(), (x > 1.001).sum()
+    assert seen > 1.5 * unseen, (seen, unseen)
+    assert on.report["importance"] is True
+    assert on.report["detector_response"]["relative_difference"] < 1e-6
+
+
+def test_in_view_error_is_lower_with_importance_at_equal_elements():
+    s = two_rooms()
+    pts = centroid_points(s)
+    # reference: a fine view-independent bake; error over the points of the seen room
+    budget = 3000
+    settings = dict(error_threshold=1e-4, max_elements=budget)
+
+    def element_error(res, ref):
+        return np.sqrt(np.mean((res.lighting[seen] - ref[seen]) ** 2)) / np.sqrt(np.mean(ref[seen] ** 2))
+
+    ref = bake(s, pts, Settings(use_importance=False, error_threshold=1e-3, max_elements=60000)).lighting
+    seen = pts.positions[:, 0] < 0.999
+    on = bake(s, pts, Settings(use_importance=True, **settings))
+    off = bake(s, pts, Settings(use_importance=False, **settings))
+    assert element_error(on, ref) < element_error(off, ref)
