@@ -4,7 +4,8 @@ Geometry is taken from ``depsgraph.object_instances`` (modifiers applied; collec
 particle and geometry-nodes instances included) in world space. Objects with a
 negative-determinant matrix get their triangle winding reversed so the face normal
 stays the one Cycles uses. Bake points follow Cycles' colour-attribute bake: one
-per face corner, at the corner's vertex, with that face's normal.
+per face corner, at the corner's vertex, with the normal Cycles shades that corner with
+(flat: the geometric normal of the corner's triangle; smooth: the corner's split normal).
 """
 from __future__ import annotations
 
@@ -115,10 +116,23 @@ def fan(loop_start, loop_total, flip):
 
 
 def corner_triangle(loop_start, loop_total, tri_first):
-    """Index (into this mesh's fan triangles) of the triangle holding each corner."""
+    """Index (into this mesh's fan triangles) of the triangle Cycles bakes each corner on.
+
+    Blender's colour-attribute bake walks the triangles in order and the first one holding a
+    corner wins: corners 0, 1, 2 of a polygon lie on its triangle 0, corner j >= 3 on j - 2.
+    (Quads triangulate as (0, 1, 2), (0, 2, 3) in Blender too; larger n-gons may differ.)
+    """
     poly = np.repeat(np.arange(len(loop_total)), loop_total)
     j = np.arange(loop_total.sum()) - np.repeat(loop_start, loop_total)
-    return tri_first[poly] + np.clip(j - 1, 0, np.maximum(loop_total[poly] - 3, 0))
+    return tri_first[poly] + np.maximum(j - 2, 0)
+
+
+def corner_normals(mesh, matrix3):
+    """(L, 3) world-space smooth normals of the corners (custom split normals included)."""
+    n = np.empty(len(mesh.loops) * 3, dtype=np.float32)
+    mesh.corner_normals.foreach_get("vector", n)
+    w = n.reshape(-1, 3).astype(np.float64) @ np.linalg.inv(matrix3)  # inverse-transpose, row vectors
+    return w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
 
 
 def _uv_corners(mesh, uv_map):
@@ -228,18 +242,28 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects) -> Exported:
                          f"(it still takes part in lighting); apply them first")
                 else:
                     baked_meshes[key] = orig.name
-                    # Face normal of each polygon: the sum of its fan triangles' area vectors.
-                    fn = np.zeros((npoly, 3))
-                    np.add.at(fn, tri_face, cross)
-                    ln = np.linalg.norm(fn, axis=1)
-                    fn = np.where(ln[:, None] > 0, fn / np.maximum(ln, 1e-300)[:, None], [0.0, 0.0, 1.0])
                     ntri_poly = np.maximum(loop_total - 2, 0)
                     tri_first = np.cumsum(ntri_poly) - ntri_poly
                     corner_poly = np.repeat(np.arange(npoly), loop_total)
+                    corner_tri = corner_triangle(loop_start, loop_total, tri_first)
+                    # The normal Cycles shades a flat face with: its triangle's geometric normal
+                    # (the polygon's area vector if that triangle is degenerate) ...
+                    fn = np.zeros((npoly, 3))
+                    np.add.at(fn, tri_face, cross)
+                    tn = np.where(tri_area[:, None] > 0, cross, fn[tri_face])
+                    n = tn[corner_tri]
+                    ln = np.linalg.norm(n, axis=1, keepdims=True)
+                    n = np.where(ln > 0, n / np.maximum(ln, 1e-300), [0.0, 0.0, 1.0])
+                    # ... and on smooth faces the interpolated (split) normal at the corner.
+                    smooth = np.zeros(npoly, dtype=bool)
+                    mesh.polygons.foreach_get("use_smooth", smooth)
+                    if smooth.any():
+                        sc = smooth[corner_poly]
+                        n[sc] = corner_normals(mesh, m[:3, :3])[sc]
                     nl = len(corner_vert)
                     pos.append(world[corner_vert])
-                    nrm.append(fn[corner_poly])
-                    ptri.append(ntri + corner_triangle(loop_start, loop_total, tri_first))
+                    nrm.append(n)
+                    ptri.append(ntri + corner_tri)
                     targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + nl,
                                               corner_vert.copy(), len(mesh.vertices)))
                     npoint += nl

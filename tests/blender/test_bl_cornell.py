@@ -3,9 +3,10 @@
 Reference: tests/data/cornell_combined_16k.npz (tests/references/make_cornell_reference.py:
 Cycles COMBINED vertex-colour bake, 16384 spp, seed 7, adaptive sampling / denoising / clamps
 off, 64 bounces; one row per vertex of every object). Metric: relative RMS = RMS of the
-difference over RMS of the reference, over RGB of the vertices compared. The light's own
-vertices are left out of the sums: their COMBINED value is just the emitted radiance (~15),
-which would dominate the norm and hide the error on the walls.
+difference over RMS of the reference, over RGB of the vertices compared (``rel_l2`` in
+docs/cycles-units.md, where the reference's own noise on it is measured at ~0.2 %). The
+light's own vertices are left out of the sums: their COMBINED value is just the emitted
+radiance (~15), which would dominate the norm and hide the error on the walls.
 
 Tolerance 2 % (the issue's): with importance off over all vertices, with importance on over
 the vertices the camera sees (in the frame, facing it, unoccluded).

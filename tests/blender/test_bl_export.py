@@ -39,8 +39,27 @@ def test_bake_points_follow_cycles_corner_convention(fresh, mod):
     np.testing.assert_allclose(ex.normals, np.tile([0, 0, 1.0], (36, 1)), atol=1e-12)
     corner_face = np.repeat(np.arange(9), 4)
     assert (ex.triangle_face[ex.point_triangles] == corner_face).all()
-    # the corner's vertex is one of the triangle's vertices
+    # the corner's vertex is one of the triangle's vertices; Cycles' first-triangle-wins rule
     assert all(corner_vert[i] in ex.triangles[ex.point_triangles[i]] for i in range(36))
+    np.testing.assert_array_equal(ex.point_triangles[:4], [0, 0, 0, 1])
+
+
+def test_smooth_faces_bake_with_split_normals(fresh, mod):
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=8, ring_count=4, radius=2.0, location=(1, 0, 0))
+    ob = bpy.context.active_object
+    ob.scale = (1, 1, -1)  # negative scale: normals still point out of the sphere
+    bpy.ops.object.shade_smooth()
+    ex = export_all(mod)
+    radial = ex.positions - [1, 0, 0]
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    nm = ob.matrix_world.inverted().transposed().to_3x3()
+    expect = np.array([(nm @ c.vector).normalized() for c in ob.data.corner_normals])
+    np.testing.assert_allclose(ex.normals, expect, atol=1e-6)
+    assert np.all(np.einsum("ij,ij->i", ex.normals, radial) > 0.9)  # outwards, despite the mirror
+    bpy.ops.object.shade_flat()
+    ex = export_all(mod)
+    assert np.all(np.einsum("ij,ij->i", ex.normals, radial) > 0.7)
+    assert np.abs(ex.normals - radial).max() > 0.1
 
 
 def test_modifiers_are_applied(fresh, mod):
