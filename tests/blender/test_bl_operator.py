@@ -220,3 +220,68 @@ def test_panel_draws_settings_and_last_bake_figures(fresh):
     for label in ("Time", "Elements", "Links", "Rays", "Estimated error", "Detector response"):
         assert label in log
     assert any(str(x).startswith("Skipped:") for x in log)
+
+
+def _modal_driver(mod, log):
+    """The operator's modal/finish methods on a stand-in instance (background mode runs no timers)."""
+    real = mod("operators.bake").RADIOSITY_OT_bake
+
+    class Driver:
+        _timer = None
+        modal = real.modal
+        _finish = real._finish
+        _cleanup = real._cleanup
+        _status = real._status
+
+        def report(self, kind, msg):
+            log.append((next(iter(kind)), msg))
+
+    return Driver()
+
+
+class _Event:
+    def __init__(self, type, value="NOTHING"):
+        self.type, self.value = type, value
+
+
+def test_modal_drains_events_then_writes(fresh, mod):
+    job = mod("operators.job")
+    floor, lamp = lamp_over_floor()
+    props = configure()
+    log = []
+    d = _modal_driver(mod, log)
+    d._job = job.prepare(bpy.context, props)
+    d._job.info["_reported"] = []
+    d._job.start()
+    result = {"RUNNING_MODAL"}
+    for _ in range(3000):
+        result = d.modal(bpy.context, _Event("TIMER"))
+        if result != {"RUNNING_MODAL"}:
+            break
+        d._job.wait(0.01)
+    assert result == {"FINISHED"}
+    assert "Radiosity" in floor.data.color_attributes
+    assert any(k == "INFO" and "baked" in m for k, m in log)
+
+
+def test_modal_escape_cancels_and_writes_nothing(fresh, mod):
+    job = mod("operators.job")
+    cornell()
+    props = configure()
+    bpy.ops.ed.undo_push(message="scene built")
+    before = snapshot()
+    log = []
+    d = _modal_driver(mod, log)
+    d._job = job.prepare(bpy.context, props)
+    d._job.info["_reported"] = []
+    d._job.start()
+    assert d.modal(bpy.context, _Event("ESC", "PRESS")) == {"RUNNING_MODAL"}
+    result = {"RUNNING_MODAL"}
+    for _ in range(1000):
+        result = d.modal(bpy.context, _Event("TIMER"))
+        if result != {"RUNNING_MODAL"}:
+            break
+        d._job.wait(0.01)
+    assert result == {"CANCELLED"}
+    assert any("cancelled" in m for _, m in log)
+    assert snapshot() == before
