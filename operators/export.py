@@ -217,6 +217,9 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects) -> Exported:
         try:
             co, loop_start, loop_total, mat_index, corner_vert = mesh_arrays(mesh)
             if not len(loop_start):
+                if not inst.is_instance and obj.original.name_full in bake_names:
+                    warn(f"object '{obj.original.name}': its evaluated mesh has no faces (modifiers change "
+                         f"its topology, e.g. into instances); not baked")
                 continue
             m = np.array(inst.matrix_world, dtype=np.float64)
             world = co @ m[:3, :3].T + m[:3, 3]

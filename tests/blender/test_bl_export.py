@@ -289,3 +289,26 @@ def test_cameras_as_detectors(fresh, mod):
         coll.objects.link(o)
     s.use_camera_frames, s.camera_source, s.camera_collection = False, "COLLECTION", coll
     assert len(detector.export_detectors(bpy.context, s, print)) == 2
+
+
+def test_metaball_and_geometry_nodes_instances(fresh, mod):
+    bpy.ops.object.metaball_add(type="BALL")
+    bpy.ops.mesh.primitive_cube_add(location=(3, 0, 0))
+    cube = bpy.context.active_object
+    ng = bpy.data.node_groups.new("inst", "GeometryNodeTree")
+    ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    gi, go = ng.nodes.new("NodeGroupInput"), ng.nodes.new("NodeGroupOutput")
+    iop, ico = ng.nodes.new("GeometryNodeInstanceOnPoints"), ng.nodes.new("GeometryNodeMeshIcoSphere")
+    ng.links.new(gi.outputs[0], iop.inputs["Points"])
+    ng.links.new(ico.outputs["Mesh"], iop.inputs["Instance"])
+    ng.links.new(iop.outputs[0], go.inputs[0])
+    cube.modifiers.new("gn", "NODES").node_group = ng
+    ex = export_all(mod)
+    assert ex.objects == 1 + 8  # the metaball once, an ico sphere on each of the cube's 8 corners
+    ico_tris = 20
+    assert len(ex.triangles) > 8 * ico_tris
+    corners = ex.vertices[:, 0] > 1.5
+    assert np.ptp(ex.vertices[corners][:, 0]) > 2.0  # spread over the cube's corners (x = 2 .. 4)
+    assert [t.object_name for t in ex.targets] == []  # the cube's own mesh became instances: not bakeable
+    assert any("topology" in w for w in ex.warnings)
