@@ -31,9 +31,10 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
     def _finish(self, context, job):
         from . import job as jobmod
 
-        known = len(job.info.get("_reported", ()))
-        for w in job.warnings[known:]:
-            self.report({"WARNING"}, w)
+        reported = set(job.info.get("_reported", ()))
+        for w in job.warnings:
+            if w not in reported:
+                self.report({"WARNING"}, w)
         if job.cancelled:
             self.report({"INFO"}, "Radiosity bake cancelled; the scene is unchanged")
             return {"CANCELLED"}
