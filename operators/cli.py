@@ -11,7 +11,7 @@ import bpy
 def parser():
     p = argparse.ArgumentParser(prog="blender -b FILE.blend -c radiosity_bake",
                                 description="Bake radiosity into colour attributes.")
-    p.add_argument("--target", choices=["vertex", "texture"], default="vertex")
+    p.add_argument("--target", choices=["vertex", "texture"], default=None)
     p.add_argument("--quantity", choices=["combined", "lighting"], default=None)
     p.add_argument("--no-importance", action="store_true", help="view-independent bake")
     p.add_argument("--error", type=float, default=None, metavar="E", help="target relative error")
@@ -20,6 +20,7 @@ def parser():
     p.add_argument("--selection", choices=["selected", "all"], default=None)
     p.add_argument("--attribute", default=None, help="colour attribute name (default: the scene setting)")
     p.add_argument("--domain", choices=["point", "corner"], default=None)
+    p.add_argument("--texture-size", type=int, default=None, metavar="PX", help="texture bakes: image size")
     p.add_argument("--overwrite", action="store_true", help="replace a same-name attribute we did not create")
     p.add_argument("--report", default=None, metavar="FILE", help="write the run report as JSON")
     p.add_argument("--output", default=None, metavar="OUT.blend", help="save the baked scene here")
@@ -28,7 +29,8 @@ def parser():
 
 
 def apply_args(props, args):
-    props.target = "TEXTURE" if args.target == "texture" else "VERTEX_COLORS"
+    if args.target:
+        props.target = "TEXTURE" if args.target == "texture" else "VERTEX_COLORS"
     if args.quantity:
         props.quantity = args.quantity.upper()
     if args.no_importance:
@@ -45,6 +47,8 @@ def apply_args(props, args):
         props.attribute_name = args.attribute
     if args.domain:
         props.domain = args.domain.upper()
+    if args.texture_size is not None:
+        props.texture_size = args.texture_size
     if args.overwrite:
         props.overwrite = True
     if args.report is not None:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import materials
+from . import materials, texels
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "CURVES", "SURFACE", "META", "FONT"}
 
@@ -32,6 +32,8 @@ class BakeTarget:
     stop: int
     corner_vertex: np.ndarray  # (L,) int: vertex of each corner, to average the POINT domain
     num_vertices: int
+    pixels: np.ndarray | None = None  # texture bakes: (N,) flat texel index of each bake point
+    size: tuple | None = None  # texture bakes: (width, height)
 
 
 @dataclass
@@ -174,10 +176,27 @@ def face_surfaces(obj, mesh, mat_index, tri_corners, tri_face, tri_area, npoly, 
     return albedo, emission
 
 
-def export_geometry(depsgraph, scene, view_layer, bake_objects) -> Exported:
+def texel_points(mesh, uv, world, tri_c, tri_v, tri_face, cross, tri_area, matrix3, size):
+    """Bake points at the texel centres the mesh's UV triangles cover: (positions, normals, triangle, pixel)."""
+    t, bary, pix = texels.rasterize(uv[tri_c], *size)
+    pos = np.einsum("nk,nkd->nd", bary, world[tri_v[t]])
+    n = cross[t] / np.maximum(2.0 * tri_area[t], 1e-300)[:, None]
+    smooth = np.zeros(len(mesh.polygons), dtype=bool)
+    mesh.polygons.foreach_get("use_smooth", smooth)
+    if smooth.any():
+        cn = corner_normals(mesh, matrix3)
+        sm = smooth[tri_face[t]]
+        ns = np.einsum("nk,nkd->nd", bary[sm], cn[tri_c[t[sm]]])
+        n[sm] = ns / np.maximum(np.linalg.norm(ns, axis=1, keepdims=True), 1e-300)
+    return pos, n, t, pix
+
+
+def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) -> Exported:
     """All render-visible geometry of the evaluated depsgraph; bake points for ``bake_objects``.
 
     bake_objects: original mesh objects to bake (their corners become bake points).
+    texture: None for colour attributes, else (width, height, uv_map or None): bake points
+    at the texel centres of each object's UV layout instead.
     """
     warn = _Warn()
     visible = render_visible_collections(scene, view_layer)
@@ -263,13 +282,28 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects) -> Exported:
                     if smooth.any():
                         sc = smooth[corner_poly]
                         n[sc] = corner_normals(mesh, m[:3, :3])[sc]
-                    nl = len(corner_vert)
-                    pos.append(world[corner_vert])
-                    nrm.append(n)
-                    ptri.append(ntri + corner_tri)
-                    targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + nl,
-                                              corner_vert.copy(), len(mesh.vertices)))
-                    npoint += nl
+                    if texture is None:
+                        nl = len(corner_vert)
+                        pos.append(world[corner_vert])
+                        nrm.append(n)
+                        ptri.append(ntri + corner_tri)
+                        targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + nl,
+                                                  corner_vert.copy(), len(mesh.vertices)))
+                        npoint += nl
+                    else:
+                        uv = _uv_corners(mesh, texture[2])
+                        if uv is None:
+                            warn(f"object '{orig.name}' has no UV map; not baked")
+                        else:
+                            tp, tn, tt, tpix = texel_points(mesh, uv, world, tri_c, tri_v, tri_face, cross,
+                                                            tri_area, m[:3, :3], texture[:2])
+                            pos.append(tp)
+                            nrm.append(tn)
+                            ptri.append(ntri + tt)
+                            targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + len(tp),
+                                                      corner_vert.copy(), len(mesh.vertices), tpix,
+                                                      tuple(texture[:2])))
+                            npoint += len(tp)
 
             verts.append(world)
             tris.append(nvert + tri_v)

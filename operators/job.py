@@ -118,8 +118,7 @@ def prepare(context, props) -> BakeJob:
     """Export the scene and check everything that can be checked before solving; writes nothing."""
     from .. import solver
 
-    if props.target == "TEXTURE":
-        raise BakeError("baking to textures is not supported yet; set Target to Color Attribute")
+    texture = props.target == "TEXTURE"
     if context.mode not in ("OBJECT", "PAINT_VERTEX"):
         raise BakeError("switch to Object Mode before baking")
     name = props.attribute_name.strip()
@@ -136,7 +135,14 @@ def prepare(context, props) -> BakeJob:
     if not objs:
         raise BakeError("no render-visible mesh to bake")
     for o in objs:
-        msg = writers.conflict(o.data, name, props.overwrite)
+        if texture:
+            uv_map = props.uv_map.strip()
+            if not o.data.uv_layers or (uv_map and o.data.uv_layers.get(uv_map) is None):
+                raise BakeError(f"object '{o.name}' has no UV map {uv_map!r}" if uv_map else
+                                f"object '{o.name}' has no UV map; add one or bake to a Color Attribute")
+            msg = writers.image_conflict(writers.image_name(o.name, name), props.overwrite)
+        else:
+            msg = writers.conflict(o.data, name, props.overwrite)
         if msg:
             raise BakeError(msg)
 
@@ -149,7 +155,8 @@ def prepare(context, props) -> BakeJob:
             use_importance = False
 
     depsgraph = context.evaluated_depsgraph_get()
-    ex = export.export_geometry(depsgraph, context.scene, context.view_layer, objs)
+    tex = (props.texture_size, props.texture_size, props.uv_map.strip() or None) if texture else None
+    ex = export.export_geometry(depsgraph, context.scene, context.view_layer, objs, texture=tex)
     for w in ex.warnings:
         warn(w)
     if not ex.targets:
@@ -169,7 +176,8 @@ def prepare(context, props) -> BakeJob:
     settings = solver.Settings(use_importance=use_importance, error_threshold=float(props.error_threshold),
                                max_elements=int(props.max_elements), time_limit=float(props.time_limit))
     info = {
-        "quantity": props.quantity, "attribute": name, "domain": props.domain,
+        "target": props.target, "quantity": props.quantity, "attribute": name, "domain": props.domain,
+        "texture_margin": props.texture_margin,
         "objects": [t.object_name for t in ex.targets], "points": int(len(ex.positions)),
         "triangles": int(len(ex.triangles)), "lights": len(light_list), "cameras": len(cameras),
         "use_importance": use_importance,
@@ -232,16 +240,24 @@ def finish(context, props, job) -> dict:
                       default=_json_default)
     for t in job.targets:
         obj = bpy.data.objects.get(t.object_name)
+        if t.pixels is not None:
+            writers.write_image(writers.image_name(t.object_name, job.info["attribute"]), t.size,
+                                values[t.start:t.stop], t.pixels, job.info["texture_margin"])
+            continue
         if obj is None or obj.type != "MESH" or len(obj.data.loops) != t.stop - t.start:
             summary["warnings"].append(f"object '{t.object_name}' changed during the bake; not written")
             continue
         vals = writers.to_domain(values[t.start:t.stop], t.corner_vertex, t.num_vertices, job.info["domain"])
         writers.write_color_attribute(obj.data, job.info["attribute"], job.info["domain"], vals)
-    if props.use_preview_material:
+    if props.use_preview_material and not texture_target(job):
         from . import preview
         preview.set_preview(context.view_layer, True, job.info["attribute"])
     props.last_report = json.dumps(summary, default=_json_default)
     return summary
+
+
+def texture_target(job) -> bool:
+    return job.info.get("target") == "TEXTURE"
 
 
 def _json_default(o):

@@ -60,3 +60,53 @@ def write_color_attribute(mesh, name: str, domain: str, values: np.ndarray):
     mesh[OWNER_KEY] = json.dumps(names)
     mesh.update()
     return attr
+
+
+IMAGE_OWNER_KEY = "radiosity_bake_image"
+
+
+def image_name(object_name: str, attribute: str) -> str:
+    return f"{object_name}_{attribute}"
+
+
+def image_conflict(name: str, overwrite: bool) -> str | None:
+    import bpy
+
+    img = bpy.data.images.get(name)
+    if overwrite or img is None or img.get(IMAGE_OWNER_KEY):
+        return None
+    return (f"an image '{name}' exists that Radiosity Bake did not create; "
+            f"choose another attribute name or enable Overwrite")
+
+
+def write_image(name: str, size, values: np.ndarray, pixels: np.ndarray, margin: int):
+    """Create or replace float image ``name`` (scene linear) with (N, 3) values at flat texel indices.
+
+    Texels no UV triangle covers stay transparent black, except ``margin`` rings around the
+    baked ones. The image is packed, so it is saved with the .blend file.
+    """
+    import bpy
+
+    from . import texels
+
+    w, h = size
+    img = bpy.data.images.get(name)
+    if img is not None and (tuple(img.size) != (w, h) or not img.is_float):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
+    img[IMAGE_OWNER_KEY] = True
+    rgb = np.zeros((h * w, 3))
+    filled = np.zeros(h * w, dtype=bool)
+    rgb[pixels] = values
+    filled[pixels] = True
+    rgb, filled = texels.fill_margin(rgb.reshape(h, w, 3), filled.reshape(h, w), margin)
+    rgba = np.zeros((h, w, 4), dtype=np.float32)
+    rgba[..., :3] = rgb
+    rgba[..., 3] = filled
+    img.pixels.foreach_set(rgba.ravel())
+    img.file_format = "OPEN_EXR"
+    img.pack()
+    img.update()
+    return img

@@ -21,11 +21,15 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
         col.prop(s, "target")
         col.prop(s, "quantity")
         col.prop(s, "selection")
+        col.prop(s, "attribute_name")
         if s.target == "VERTEX_COLORS":
-            col.prop(s, "attribute_name")
             col.prop(s, "domain")
-            col.prop(s, "overwrite")
             col.prop(s, "use_preview_material")
+        else:
+            col.prop(s, "texture_size")
+            col.prop(s, "texture_margin")
+            col.prop(s, "uv_map")
+        col.prop(s, "overwrite")
 
         col = layout.column(heading="Camera")
         col.prop(s, "use_importance")

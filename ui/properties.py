@@ -13,7 +13,8 @@ class RadiositySettings(bpy.types.PropertyGroup):
     target: EnumProperty(
         name="Target",
         items=[("VERTEX_COLORS", "Color Attribute", "Write a FLOAT_COLOR attribute on each baked mesh"),
-               ("TEXTURE", "Texture", "Write an image through the UVs (not supported yet)")],
+               ("TEXTURE", "Texture", "Write a float image per baked mesh through its UV map "
+                "(named <object>_<attribute>, packed into the .blend)")],
         default="VERTEX_COLORS")
     quantity: EnumProperty(
         name="Quantity",
@@ -56,6 +57,12 @@ class RadiositySettings(bpy.types.PropertyGroup):
         items=[("POINT", "Vertex", "One colour per vertex: the mean of its face corners (as Cycles)"),
                ("CORNER", "Face Corner", "One colour per face corner")],
         default="POINT")
+    texture_size: IntProperty(name="Size", default=256, min=8, max=8192, subtype="PIXEL",
+                              description="Width and height of the baked images")
+    texture_margin: IntProperty(name="Margin", default=4, min=0, max=64, subtype="PIXEL",
+                                description="Texels filled around the UV islands, against seams")
+    uv_map: StringProperty(name="UV Map", default="",
+                           description="UV map to bake through; empty: the mesh's render UV map")
     overwrite: BoolProperty(name="Overwrite", default=False,
                             description="Replace an attribute of the same name this add-on did not create")
     use_preview_material: BoolProperty(

@@ -34,8 +34,8 @@ def material(name, base=(0.8, 0.8, 0.8), emission=(0, 0, 0), strength=0.0, metal
     return m
 
 
-def grid_mesh(name, n=2, size=1.0, z=0.0, flip=False, mat=None, link=True):
-    """An n x n quad grid in the plane z, normal +Z (or -Z with flip)."""
+def grid_mesh(name, n=2, size=1.0, z=0.0, flip=False, mat=None, link=True, uv=False):
+    """An n x n quad grid in the plane z, normal +Z (or -Z with flip); uv: UVs = (x, y) / size + 0.5."""
     t = np.linspace(-size / 2, size / 2, n + 1)
     X, Y = np.meshgrid(t, t, indexing="xy")
     verts = [(float(x), float(y), z) for x, y in zip(X.ravel(), Y.ravel())]
@@ -50,15 +50,19 @@ def grid_mesh(name, n=2, size=1.0, z=0.0, flip=False, mat=None, link=True):
     me.update()
     if mat is not None:
         me.materials.append(mat)
+    if uv:
+        layer = me.uv_layers.new(name="UVMap")
+        corner_xy = np.array([verts[l.vertex_index][:2] for l in me.loops]) / size + 0.5
+        layer.data.foreach_set("uv", corner_xy.astype(np.float32).ravel())
     ob = bpy.data.objects.new(name, me)
     if link:
         bpy.context.scene.collection.objects.link(ob)
     return ob
 
 
-def lamp_over_floor(n=2):
+def lamp_over_floor(n=2, uv=False):
     """A floor with an emissive quad above it facing down: the smallest lit scene."""
-    floor = grid_mesh("floor", n=n, size=2.0, mat=material("grey", (0.5, 0.5, 0.5)))
+    floor = grid_mesh("floor", n=n, size=2.0, mat=material("grey", (0.5, 0.5, 0.5)), uv=uv)
     lamp = grid_mesh("lamp", n=1, size=0.5, z=1.0, flip=True,
                      mat=material("glow", (0, 0, 0), (1, 1, 1), 5.0))
     bpy.context.view_layer.update()
@@ -97,6 +101,7 @@ def snapshot():
     s = bpy.context.scene.radiosity
     h["_settings"] = s.last_report
     h["_objects"] = sorted(o.name for o in bpy.data.objects)
+    h["_images"] = sorted(i.name for i in bpy.data.images)
     return json.dumps(h, sort_keys=True)
 
 

@@ -37,9 +37,9 @@ def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys):
 def test_cli_failure_is_one_line_and_nonzero(fresh, handler, capsys):
     lamp_over_floor()
     before = snapshot()
-    assert handler(["--target", "texture"]) == 1
+    assert handler(["--target", "texture"]) == 1  # the meshes have no UV map
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "not supported yet" in err
+    assert err.count("\n") == 0 and "has no UV map" in err
     assert snapshot() == before
 
 

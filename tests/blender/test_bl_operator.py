@@ -131,11 +131,35 @@ def test_foreign_attribute_is_left_alone_unless_overwrite(fresh):
     assert (a.data_type, a.domain) == ("FLOAT_COLOR", "POINT")
 
 
-def test_texture_target_says_not_supported(fresh):
+def test_texture_target_writes_a_packed_float_image(fresh):
+    floor, lamp = lamp_over_floor(n=4, uv=True)
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == floor)
+    configure(target="VERTEX_COLORS", quantity="LIGHTING", attribute_name="V")
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    configure(target="TEXTURE", quantity="LIGHTING", attribute_name="T", texture_size=32, texture_margin=2)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    img = bpy.data.images["floor_T"]
+    assert tuple(img.size) == (32, 32) and img.is_float and img.packed_file is not None
+    px = np.empty(32 * 32 * 4, dtype=np.float32)
+    img.pixels.foreach_get(px)
+    px = px.reshape(32, 32, 4)
+    assert np.all(px[..., 3] == 1)  # the UVs cover the whole square
+    # Texel (x, y) sits at floor position ((x + 0.5) / 32 - 0.5) * 2: compare the texture at the
+    # texels nearest the floor's vertices with the vertex bake (both irradiance / pi).
+    vert = colors(floor, "V")[:, :3]
+    co = np.array([v.co for v in floor.data.vertices])
+    xy = np.clip(np.round((co[:, :2] / 2 + 0.5) * 32 - 0.5).astype(int), 0, 31)
+    tex = px[xy[:, 1], xy[:, 0], :3]
+    np.testing.assert_allclose(tex, vert, rtol=0.1)
+    assert "T" not in floor.data.color_attributes
+
+
+def test_texture_target_needs_a_uv_map(fresh):
     lamp_over_floor()
     configure(target="TEXTURE")
     before = snapshot()
-    with pytest.raises(RuntimeError, match="not supported yet"):
+    with pytest.raises(RuntimeError, match="has no UV map"):
         bpy.ops.radiosity.bake()
     assert snapshot() == before
 
