@@ -5,6 +5,7 @@
 #   make build         validate the manifest and build dist/radiosity_bake-<ver>-<platform>.zip
 #   make wheels        download the embreex wheels the manifest lists into wheels/
 #   make bench-solver  the solver benchmark
+#   make bench         error vs time against Cycles (docs/benchmarks.md); BENCH_ARGS=--quick for a smoke run
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
 
 PYTHON ?= python3.11
@@ -55,6 +56,12 @@ demo: venv wheels
 
 bench-solver: venv
 	$(PY) tests/benchmarks/bench_solver.py
+
+.PHONY: bench
+BENCH_ARGS ?= --docs
+bench: venv
+	$(PY) -m pip install --quiet matplotlib
+	$(PY) tests/benchmarks/run.py $(BENCH_ARGS)
 
 clean:
 	rm -rf dist out tests/.cache
