@@ -15,7 +15,7 @@ def handler(mod):
 def test_cli_bakes_reports_and_saves(fresh, handler, tmp_path, capsys):
     objs = cornell()
     report, out = tmp_path / "report.json", tmp_path / "out.blend"
-    code = handler(["--no-importance", "--error", "0.3", "--quantity", "lighting", "--report", str(report),
+    code = handler(["--no-importance", "--error", "0.3", "--max-elements", "400", "--quantity", "lighting", "--report", str(report),
                     "--output", str(out)])
     assert code == 0, capsys.readouterr().err
     assert "radiosity_bake: baked 'Radiosity' on 8 object(s)" in capsys.readouterr().out
@@ -30,7 +30,7 @@ def test_cli_bakes_reports_and_saves(fresh, handler, tmp_path, capsys):
 
 def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys):
     cornell()
-    assert handler(["--time-limit", "5", "--error", "0.3", "--quiet"]) == 0
+    assert handler(["--time-limit", "5", "--error", "0.3", "--max-elements", "400", "--quiet"]) == 0
     assert capsys.readouterr().out.count("\n") == 1  # only the closing line
 
 
