@@ -35,7 +35,7 @@ CORNELL_REF = os.path.join(ROOT, "tests", "data", "cornell_combined_16k.npz")
 # rel-L2, so one carries about 0.29 / sqrt(2) = 0.2 %.
 CORNELL_NOISE = 0.0029 / np.sqrt(2)
 SEEDS = (11, 12)
-DEFAULT_SAMPLES = {"courtyard": 32768, "two_rooms": 32768, "white_room": 32768}
+DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 16384, "white_room": 16384}
 
 
 class Reference:

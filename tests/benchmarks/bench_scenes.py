@@ -355,7 +355,9 @@ def courtyard() -> BenchScene:
     L, H, cell = 8.0, 3.0, 0.5
     ground = obj("ground", rect_cells((0, 0, 0), (L, 0, 0), (0, L, 0), cell), (0.45, 0.42, 0.38))
     walls = obj("walls", box_faces((0, 0, 0), (L, L, H), cell, inward=True, skip=("-z", "+z")), (0.7, 0.68, 0.62))
-    block = obj("block", box_faces((3.0, 3.5, 0), (5.0, 4.5, 1.5), cell, inward=False, skip=("-z",)),
+    # the block's footprint is off the ground's vertex grid: a vertex exactly on a contact line has
+    # corners on both sides of it, which Cycles evaluates differently (see docs/benchmarks.md)
+    block = obj("block", box_faces((3.2, 3.6, 0), (4.9, 4.4, 1.5), cell, inward=False, skip=("-z",)),
                 (0.6, 0.3, 0.25))
     d = np.array([-0.5, 0.35, -0.75])
     sun = SunLight(direction=d / np.linalg.norm(d), strength=np.array([3.0, 2.85, 2.6]), angle=math.radians(1.0))
@@ -367,7 +369,7 @@ def courtyard() -> BenchScene:
 def two_rooms() -> BenchScene:
     W, D, H, cell = 4.0, 3.0, 2.5, 0.5
     t = 0.1  # dividing wall thickness
-    y0, y1, zd = 1.2, 2.0, 2.0  # door: y in [y0, y1], z in [0, zd]
+    y0, y1, zd = 1.15, 1.85, 2.0  # door: y in [y0, y1], z in [0, zd] (jambs off the floor's vertex grid)
     parts = box_faces((0, 0, 0), (2 * W, D, H), cell)
     xa, xb = W - t / 2, W + t / 2
     for x, sign in ((xa, -1), (xb, 1)):
@@ -405,7 +407,8 @@ def white_room() -> BenchScene:
                       notes="0.2 x 0.2 m emitter, radiance 100, 1 cm under the ceiling")
 
 
-SCENES = {f.__name__: f for f in (cornell, furnace, squares_parallel, squares_perpendicular, courtyard, two_rooms,
+# in the order of the run (the most telling first: a run stopped early keeps what is done)
+SCENES = {f.__name__: f for f in (cornell, two_rooms, furnace, squares_parallel, squares_perpendicular, courtyard,
                                    white_room)}
 
 

@@ -266,6 +266,10 @@ def tables(results):
                     out.append(f"| Cycles / {ours} | {label} | " + " | ".join(
                         ratio_text(c, o, maxt["Cycles"], maxt[ours]) for c, o in zip(tt["Cycles", key], tt[ours, key]))
                         + " | | |")
+        if ("ours", "err_view") in tt and ("ours, no importance", "err_view") in tt:
+            out.append("| no importance / ours (importance gain) | in view | " + " | ".join(
+                ratio_text(c, o, maxt["ours, no importance"], maxt["ours"]).replace("Cycles", "no importance")
+                for c, o in zip(tt["ours, no importance", "err_view"], tt["ours", "err_view"])) + " | | |")
         ours_rows = [r for r in rows if r["method"].startswith("ours") and np.isfinite(r.get("est_over_measured", np.nan))]
         if ours_rows:
             ratios = [r["est_over_measured"] for r in ours_rows]
@@ -282,7 +286,12 @@ def tables(results):
             return fmt_time(x[i]) if x else "–"
         i2, i1 = TARGETS.index(0.02), TARGETS.index(0.01)
         rk = "err_view"
-        med = (f"{np.median([r['est_over_measured'] for r in ours_rows]):.2g}" if ours_rows else "–")
+        if ours_rows:
+            q = np.array([r["est_over_measured"] for r in ours_rows])
+            med = (f"median {np.median(q):.2g} (range {q.min():.2g} – {q.max():.2g}; "
+                   f"{int(((q >= 0.5) & (q <= 2)).sum())} of {len(q)} within 2×)")
+        else:
+            med = "–"
         summary.append(
             f"| {name} | {info['triangles']} | {info['scored']} / {info['in_view']} | {info['reference']} "
             f"({info['noise_all'] * 100:.2f} / {info['noise_view'] * 100:.2f} %) | "
@@ -434,6 +443,37 @@ def main(argv=None):
           f"{mach['nproc']} x {mach['cpu']}, load {mach['load_at_start']}", flush=True)
     results = []
     t_all = time.perf_counter()
+
+    def emit(results, names, final):
+        """CSV, plots, tables (and docs) for the scenes done so far: a run stopped early keeps them."""
+        total = time.perf_counter() - t_all
+        finished = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+        write_csv(results, os.path.join(out, "results.csv"))
+        res = results[-1]
+        if res.get("rows"):
+            try:
+                plot(res, os.path.join(out, f"{res['info']['scene']}.png"))
+            except Exception as exc:  # noqa: BLE001
+                print(f"bench: plot for {res['info']['scene']} failed: {exc}", flush=True)
+        done = "" if final else f" (partial: {len(results)} of {len(names)} scenes)"
+        head = (f"Run {started} – {finished} ({total / 60:.1f} min){done}, {mach['nproc']} cores, {mach['cpu']}, "
+                f"Python {mach['python']}, load average at start {mach['load_at_start']}; "
+                f"budget {budget:g} s per method per scene "
+                f"({', '.join(f'{k} {v:g} s' for k, v in budgets.items()) or 'no exceptions'}); "
+                f"our thresholds {thresholds}; Cycles spp {samples}.\n\n")
+        block = head + tables(results)
+        with open(os.path.join(side, "tables.md"), "w") as f:
+            f.write(block.replace("](benchmarks/", f"]({os.path.relpath(out, side)}/"))
+        with open(os.path.join(side, "run.json"), "w") as f:
+            json.dump({"machine": mach, "started": started, "finished": finished, "results": results}, f,
+                      default=str)
+        if args.docs:
+            update_docs(os.path.join(ROOT, "docs", "benchmarks.md"), block)
+        if final:
+            print(f"bench: wrote {os.path.relpath(out, ROOT)}/results.csv, *.png, "
+                  f"{os.path.relpath(side, ROOT)}/tables.md in {total:.0f} s", flush=True)
+        return block
+
     for name in names:
         fd, jpath = tempfile.mkstemp(prefix=f"bench-{name}-", suffix=".json")
         os.close(fd)
@@ -465,7 +505,9 @@ def main(argv=None):
         except (OSError, ValueError):
             pass
         finally:
-            os.unlink(jpath)
+            for p in (jpath, jpath + ".tmp"):
+                if os.path.exists(p):
+                    os.unlink(p)
         if res is not None and res.pop("partial", False):
             res["errors"].append("worker stopped before the end of its sweep: " + " / ".join(tail[-3:]))
         if res is None:
@@ -478,28 +520,8 @@ def main(argv=None):
             res["info"]["wall"] = time.perf_counter() - t0
             res["info"]["load_after"] = [round(x, 2) for x in os.getloadavg()]
         results.append(res)
-    total = time.perf_counter() - t_all
-    finished = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-
-    write_csv(results, os.path.join(out, "results.csv"))
-    for res in results:
-        if res.get("rows"):
-            try:
-                plot(res, os.path.join(out, f"{res['info']['scene']}.png"))
-            except Exception as exc:  # noqa: BLE001
-                print(f"bench: plot for {res['info']['scene']} failed: {exc}", flush=True)
-    head = (f"Run {started} – {finished} ({total / 60:.1f} min), {mach['nproc']} cores, {mach['cpu']}, "
-            f"Python {mach['python']}, load average at start {mach['load_at_start']}; "
-            f"budget {budget:g} s per method per scene ({', '.join(f'{k} {v:g} s' for k, v in budgets.items()) or 'no exceptions'}); our thresholds {thresholds}; Cycles spp {samples}.\n\n")
-    block = head + tables(results)
-    with open(os.path.join(side, "tables.md"), "w") as f:
-        f.write(block.replace("](benchmarks/", f"]({os.path.relpath(out, side)}/"))
-    with open(os.path.join(side, "run.json"), "w") as f:
-        json.dump({"machine": mach, "started": started, "finished": finished, "results": results}, f, default=str)
-    if args.docs:
-        update_docs(os.path.join(ROOT, "docs", "benchmarks.md"), block)
-    print(f"bench: wrote {os.path.relpath(out, ROOT)}/results.csv, *.png, {os.path.relpath(side, ROOT)}/tables.md "
-          f"in {total:.0f} s", flush=True)
+        emit(results, names, final=False)
+    block = emit(results, names, final=True)
     print(block, flush=True)
     return 0
 

@@ -1,0 +1,74 @@
+"""Fast checks of the benchmark's own arithmetic (no bpy, no solver run): the analytic references,
+the error metrics and the time-to-reach interpolation the tables are built from."""
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parents[1]))
+
+import bench_scenes  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("bench_run", HERE / "run.py")
+bench_run = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench_run)
+
+
+def _receiver_average(quad):
+    """Mean point-to-polygon form factor over the unit receiver square (Gauss-Legendre 40 x 40)."""
+    x, w = np.polynomial.legendre.leggauss(40)
+    x, w = (x + 1) / 2, w / 2
+    X, Y = np.meshgrid(x, x)
+    P = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1)
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    return float((bench_scenes.point_polygon_ff(P, N, quad) * np.outer(w, w).ravel()).sum())
+
+
+def test_contour_formula_matches_closed_form_area_factors():
+    # Closed forms (issue 2): parallel coaxial unit squares at gap 1: 0.199825; perpendicular sharing
+    # an edge: 0.200044. Quadrature of the pointwise formula reproduces them to 1e-5.
+    assert _receiver_average([(0, 0, 1), (0, 1, 1), (1, 1, 1), (1, 0, 1)]) == pytest.approx(0.199825, abs=1e-5)
+    assert _receiver_average([(1, 1, 0), (1, 1, 1), (0, 1, 1), (0, 1, 0)]) == pytest.approx(0.200044, abs=1e-5)
+
+
+def test_edge_limit_of_the_perpendicular_scene_is_one_half():
+    # A receiver vertex on the shared edge (not a corner) sees the emitter as a quarter-sphere wall: F -> 1/2.
+    bs = bench_scenes.squares_perpendicular()
+    pos, _, obj, keep = bench_scenes.vertex_table(bs)
+    exact = bs.analytic(bs)
+    edge = (obj == 0) & (np.abs(pos[:, 1] - 1) < 1e-12) & keep
+    assert edge.sum() == 7
+    assert np.allclose(exact[edge] / bench_scenes.SQUARE_LE, 0.5, atol=1e-6)
+
+
+def test_time_to_reach_interpolates_in_log_log():
+    pts = [(1.0, 0.08), (4.0, 0.02), (16.0, 0.005)]
+    s, exact = bench_run.time_to_reach(pts, 0.01)
+    assert exact and s == pytest.approx(8.0)  # halfway in log between 4 s (2 %) and 16 s (0.5 %)
+    assert bench_run.time_to_reach(pts, 0.1) == (1.0, False)  # already below at the first run
+    assert bench_run.time_to_reach(pts, 0.001) is None
+
+
+def test_noise_correction_and_relative_rms():
+    r = np.ones((10, 3))
+    x = r * 1.03
+    m = np.ones(10, bool)
+    assert bench_run.rel_rms(x, r, m) == pytest.approx(0.03)
+    assert bench_run.corrected(0.05, 0.03) == pytest.approx(0.04)
+    assert bench_run.corrected(0.01, 0.03) == 0.0
+
+
+def test_scenes_convert_to_solver_input():
+    for name, make in bench_scenes.SCENES.items():
+        bs = make()
+        scene, pts, corner_vertex, nv = bench_scenes.to_solver(bs)
+        pos, nrm, _, keep = bench_scenes.vertex_table(bs)
+        assert nv == len(pos) and keep.any(), name
+        assert len(pts.positions) == 4 * sum(len(o.faces) for o in bs.objects), name
+        # each corner's normal agrees with its vertex's normal (planar faces), so the POINT average is well posed
+        assert (np.einsum("ij,ij->i", pts.normals, nrm[corner_vertex]) > 0.99).all(), name
+        assert bench_scenes.triangle_count(bs) <= 3000, name
