@@ -176,6 +176,32 @@ def face_surfaces(obj, mesh, mat_index, tri_corners, tri_face, tri_area, npoly, 
     return albedo, emission
 
 
+def corner_points(mesh, world, matrix3, loop_start, loop_total, corner_vert, tri_face, cross, tri_area):
+    """Cycles' colour-attribute bake points: one per corner, at its vertex, on its triangle.
+
+    The normal is the one Cycles shades the corner with: on flat faces the geometric normal of
+    the corner's triangle (the polygon's area vector if that triangle is degenerate), on smooth
+    faces the corner's split normal. Returns positions (L, 3), normals (L, 3), triangle (L,)
+    (index into this mesh's fan triangles).
+    """
+    npoly = len(loop_start)
+    ntri_poly = np.maximum(loop_total - 2, 0)
+    tri_first = np.cumsum(ntri_poly) - ntri_poly
+    corner_poly = np.repeat(np.arange(npoly), loop_total)
+    corner_tri = corner_triangle(loop_start, loop_total, tri_first)
+    fn = np.zeros((npoly, 3))
+    np.add.at(fn, tri_face, cross)
+    n = np.where(tri_area[:, None] > 0, cross, fn[tri_face])[corner_tri]
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where(ln > 0, n / np.maximum(ln, 1e-300), [0.0, 0.0, 1.0])
+    smooth = np.zeros(npoly, dtype=bool)
+    mesh.polygons.foreach_get("use_smooth", smooth)
+    if smooth.any():
+        sc = smooth[corner_poly]
+        n[sc] = corner_normals(mesh, matrix3)[sc]
+    return world[corner_vert], n, corner_tri
+
+
 def texel_points(mesh, uv, world, tri_c, tri_v, tri_face, cross, tri_area, matrix3, size):
     """Bake points at the texel centres the mesh's UV triangles cover: (positions, normals, triangle, pixel)."""
     t, bary, pix = texels.rasterize(uv[tri_c], *size)
@@ -264,46 +290,26 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) ->
                          f"(it still takes part in lighting); apply them first")
                 else:
                     baked_meshes[key] = orig.name
-                    ntri_poly = np.maximum(loop_total - 2, 0)
-                    tri_first = np.cumsum(ntri_poly) - ntri_poly
-                    corner_poly = np.repeat(np.arange(npoly), loop_total)
-                    corner_tri = corner_triangle(loop_start, loop_total, tri_first)
-                    # The normal Cycles shades a flat face with: its triangle's geometric normal
-                    # (the polygon's area vector if that triangle is degenerate) ...
-                    fn = np.zeros((npoly, 3))
-                    np.add.at(fn, tri_face, cross)
-                    tn = np.where(tri_area[:, None] > 0, cross, fn[tri_face])
-                    n = tn[corner_tri]
-                    ln = np.linalg.norm(n, axis=1, keepdims=True)
-                    n = np.where(ln > 0, n / np.maximum(ln, 1e-300), [0.0, 0.0, 1.0])
-                    # ... and on smooth faces the interpolated (split) normal at the corner.
-                    smooth = np.zeros(npoly, dtype=bool)
-                    mesh.polygons.foreach_get("use_smooth", smooth)
-                    if smooth.any():
-                        sc = smooth[corner_poly]
-                        n[sc] = corner_normals(mesh, m[:3, :3])[sc]
                     if texture is None:
-                        nl = len(corner_vert)
-                        pos.append(world[corner_vert])
-                        nrm.append(n)
-                        ptri.append(ntri + corner_tri)
-                        targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + nl,
-                                                  corner_vert.copy(), len(mesh.vertices)))
-                        npoint += nl
+                        tp, tn, tt = corner_points(mesh, world, m[:3, :3], loop_start, loop_total, corner_vert,
+                                                   tri_face, cross, tri_area)
+                        tpix, size = None, None
                     else:
                         uv = _uv_corners(mesh, texture[2])
                         if uv is None:
                             warn(f"object '{orig.name}' has no UV map; not baked")
+                            tp = None
                         else:
                             tp, tn, tt, tpix = texel_points(mesh, uv, world, tri_c, tri_v, tri_face, cross,
                                                             tri_area, m[:3, :3], texture[:2])
-                            pos.append(tp)
-                            nrm.append(tn)
-                            ptri.append(ntri + tt)
-                            targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + len(tp),
-                                                      corner_vert.copy(), len(mesh.vertices), tpix,
-                                                      tuple(texture[:2])))
-                            npoint += len(tp)
+                            size = tuple(texture[:2])
+                    if tp is not None:
+                        pos.append(tp)
+                        nrm.append(tn)
+                        ptri.append(ntri + tt)
+                        targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint + len(tp),
+                                                  corner_vert.copy(), len(mesh.vertices), tpix, size))
+                        npoint += len(tp)
 
             verts.append(world)
             tris.append(nvert + tri_v)
