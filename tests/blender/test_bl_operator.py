@@ -309,3 +309,18 @@ def test_modal_escape_cancels_and_writes_nothing(fresh, mod):
     assert result == {"CANCELLED"}
     assert any("cancelled" in m for _, m in log)
     assert snapshot() == before
+
+
+def test_texture_rebake_replaces_only_our_image(fresh):
+    floor, lamp = lamp_over_floor(uv=True)
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == floor)
+    foreign = bpy.data.images.new("floor_Radiosity", 4, 4)
+    configure(target="TEXTURE", texture_size=16)
+    with pytest.raises(RuntimeError, match="did not create"):
+        bpy.ops.radiosity.bake()
+    assert tuple(foreign.size) == (4, 4)
+    configure(target="TEXTURE", texture_size=16, attribute_name="Baked")
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}  # ours: replaced in place, no "Baked.001"
+    assert [i.name for i in bpy.data.images if i.name.startswith("floor_Baked")] == ["floor_Baked"]
