@@ -18,10 +18,6 @@ from . import materials, texels
 GEOMETRY_TYPES = {"MESH", "CURVE", "CURVES", "SURFACE", "META", "FONT"}
 
 
-class ExportError(ValueError):
-    """The scene cannot be exported; one line for the user."""
-
-
 @dataclass
 class BakeTarget:
     """One mesh object the bake writes to, and where its corners sit among the bake points."""
