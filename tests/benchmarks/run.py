@@ -97,6 +97,11 @@ def metrics(x, ref, keep, view):
             "reference": ref.kind}
 
 
+def pct(x):
+    """A fraction as a percentage with 3 significant digits (exact answers show as e.g. 0.0012 %)."""
+    return "–" if x is None or not np.isfinite(x) else f"{x * 100:.3g} %"
+
+
 def time_to_reach(points, target):
     """points: [(seconds, error)]; the first time the error is <= target, log-log interpolated between
     the last run above and the first run below.  (seconds, exact): exact False means 'at or before'
@@ -167,8 +172,8 @@ def run_scene(name, thresholds, samples, budget, log, checkpoint=lambda res: Non
             rows.append(row)
             series[f"{method} eps={eps}"] = [(it["seconds"], it["estimated_error"]) for it in rep.get("iterations", [])]
             checkpoint(partial)
-            log(f"{name}: {method:20s} eps={eps:<6g} {dt:7.2f} s  all {m['err_all'] * 100:6.2f} %  "
-                f"in view {m['err_view'] * 100:6.2f} %  max {m['max_rel'] * 100:6.1f} %  est {est * 100:6.2f} %  "
+            log(f"{name}: {method:20s} eps={eps:<6g} {dt:7.2f} s  all {pct(m['err_all']):>9s}  "
+                f"in view {pct(m['err_view']):>9s}  max {pct(m['max_rel']):>9s}  est {pct(est):>9s}  "
                 f"({rep.get('stop_reason')})")
 
     try:
@@ -186,8 +191,8 @@ def run_scene(name, thresholds, samples, budget, log, checkpoint=lambda res: Non
             m = metrics(x, ref, keep, view)
             rows.append(dict(scene=name, method="Cycles", param=spp, seconds=dt, **m))
             checkpoint(partial)
-            log(f"{name}: {'Cycles':20s} spp={spp:<6d} {dt:7.2f} s  all {m['err_all'] * 100:6.2f} %  "
-                f"in view {m['err_view'] * 100:6.2f} %  max {m['max_rel'] * 100:6.1f} %")
+            log(f"{name}: {'Cycles':20s} spp={spp:<6d} {dt:7.2f} s  all {pct(m['err_all']):>9s}  "
+                f"in view {pct(m['err_view']):>9s}  max {pct(m['max_rel']):>9s}")
     except Exception as exc:  # noqa: BLE001
         errors.append(f"Cycles: {type(exc).__name__}: {exc}")
         log(f"{name}: {errors[-1]}")
@@ -258,7 +263,7 @@ def tables(results):
                 tt[method, key] = [time_to_reach(pts, t) for t in TARGETS]
                 best = min(mr, key=lambda r: r[key])
                 out.append(f"| {method} | {label} | " + " | ".join(fmt_time(x) for x in tt[method, key])
-                           + f" | {best[key] * 100:.2f} % ({best['seconds']:.3g} s) | {best['max_rel'] * 100:.1f} % |")
+                           + f" | {pct(best[key])} ({best['seconds']:.3g} s) | {pct(best['max_rel'])} |")
         maxt = {m: max([r["seconds"] for r in rows if r["method"] == m], default=0.0) for m in METHODS}
         for ours in ("ours", "ours, no importance"):
             for key, label in (("err_all", "all"), ("err_view", "in view")):
@@ -277,7 +282,7 @@ def tables(results):
             out.append("Estimated / measured error of our bakes (final `totals.estimated_error` over the measured "
                        "error; in view with importance, all points without): "
                        + ", ".join(f"{r['method'].replace('ours, no importance', 'no imp.')} ε={r['param']:g}: "
-                                   f"{r['estimated_error'] * 100:.2g} % / {(r['err_view'] if r['method'] == 'ours' else r['err_all']) * 100:.2g} % = {r['est_over_measured']:.2g}"
+                                   f"{pct(r['estimated_error'])} / {pct(r['err_view'] if r['method'] == 'ours' else r['err_all'])} = {r['est_over_measured']:.2g}"
                                    for r in ours_rows)
                        + f" (median {np.median(ratios):.2g}).")
         out.append(f"\n![{name}](benchmarks/{name}.png)\n")
