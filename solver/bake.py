@@ -10,7 +10,7 @@ from . import lights as lightmod
 from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
-from .hierarchy import QUAD_BARY, Hierarchy
+from .hierarchy import QUAD_BARY, Hierarchy, barycentric
 from .linking import initial_links, link_errors, refine
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings
@@ -21,6 +21,7 @@ MAX_REFLECTANCE = 0.999
 ELEMENT_LIGHT_SAMPLES = 16
 POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
+MIN_GROWTH = 1.2  # a round must add this factor of leaves before its change counts as converged
 ESCAPE_RAYS = 16
 CLOSURE_LIMIT = 1.25  # most a row of form factors is scaled up by
 
@@ -90,19 +91,6 @@ def _grey(rho, emit, lights, env):
     cols = [rho, emit, np.asarray(env, dtype=np.float64)[None]]
     cols += [np.asarray(getattr(lt, "power", getattr(lt, "strength", np.zeros(3))), dtype=np.float64)[None] for lt in lights]
     return all(np.allclose(c[:, 0:1], c, rtol=1e-12, atol=0) for c in cols)
-
-
-def _points_bary(points: BakePoints, v, tris):
-    t = v[tris[points.triangles]]
-    e0, e1 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
-    d = points.positions - t[:, 0]
-    g00, g01, g11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
-    d0, d1 = (d * e0).sum(1), (d * e1).sum(1)
-    det = np.maximum(g00 * g11 - g01 * g01, 1e-300)
-    b1 = (g11 * d0 - g01 * d1) / det
-    b2 = (g00 * d1 - g01 * d0) / det
-    b = np.stack([1 - b1 - b2, b1, b2], 1)
-    return np.clip(b, 0, 1) / np.maximum(np.clip(b, 0, 1).sum(1, keepdims=True), 1e-300)
 
 
 def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_event=None, cancel=None) -> BakeResult:
@@ -187,7 +175,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         report.add_stage("link")
 
         t0 = time.perf_counter()
+        b_node_prev = None
         eps = None
+        leaves_before = 0
         budget_hit = False
         for rnd in range(MAX_ROUNDS + 1):
             t = Transport(h, links)
@@ -196,13 +186,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             rho = np.repeat(rho_c[root], 2, axis=0)
             emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
             rho = rho * _closure(t, escape[leaves].reshape(-1))[:, None]
-            b, stats_b = solve_radiosity(t, rho, emitted)
+            b, stats_b = solve_radiosity(t, rho, emitted, check=rep.check)
             if hits is not None:
                 pos = np.full(len(h), -1)
                 pos[leaves] = np.arange(len(leaves))
                 where = 2 * pos[h.locate(hits.triangle, hits.bary)] + hits.side
                 r = np.bincount(where, weights=hits.weight, minlength=t.n)
-                psi, stats_p = solve_importance(t, rho, r)
+                psi, stats_p = solve_importance(t, rho, r, check=rep.check)
                 resp_rb = float((r[:, None] * b).sum(axis=0).mean())
                 resp_epsi = float((emitted * psi).sum(axis=0).mean())
             else:
@@ -215,20 +205,34 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
             psi_node = np.stack([t.pull_sum(psi[:, c]) for c in range(channels)], 1) / t.area_node[:, None]
             err = link_errors(links, rho_node, psi_node, b_node)
-            est = float(err.sum() / response)
+            bound = float(err.sum() / response)
+            # a-posteriori estimate: how much the last refinement moved the importance-weighted
+            # solution (new leaves compare with the parent they were split from)
+            if b_node_prev is None:
+                est = bound
+            else:
+                was = np.where(leaves < len(b_node_prev) // 2, leaves, h.parent[leaves])
+                prev = b_node_prev[np.repeat(2 * was, 2) + np.tile([0, 1], len(leaves))]
+                est = float((psi * np.abs(b - prev)).sum() / max((psi * b).sum(), 1e-300))
+            b_node_prev = b_node
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
-                             estimated_error=est, response_rb=resp_rb, response_epsi=resp_epsi,
+                             estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
+                             response_epsi=resp_epsi,
                              cg_iterations=[s[0] for s in stats_b] + [s[0] for s in stats_p],
                              residual=max([s[1] for s in stats_b + stats_p], default=0.0))
             rep.progress("refine", 0.3 + 0.4 * min(1.0, rnd / MAX_ROUNDS),
                          f"round {rnd}: {len(h)} elements, {len(links)} links, est. error {est:.3g}")
-            if est <= settings.error_threshold or rnd == MAX_ROUNDS:
+            grew = len(leaves) / max(leaves_before, 1)
+            leaves_before = len(leaves)
+            # the change estimate means something only after a round that refined enough
+            if (rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold) or rnd == MAX_ROUNDS:
                 break
             if settings.time_limit and time.perf_counter() - t0 > settings.time_limit:
                 report.stop_reason = "time limit"
                 break
-            eps = err.max() / 4 if eps is None else eps / 4
-            chosen = np.flatnonzero(err > eps)
+            # a falling threshold: first the worst 1 % of the links, then 4x lower each round
+            eps = np.percentile(err, 99) if eps is None else eps / 4
+            chosen = np.flatnonzero((err > eps) & (err > 0))
             room = int(settings.max_elements) - len(h)
             if room < 4:
                 budget_hit = True
@@ -257,7 +261,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
 
         # final gather at the bake points
         rep.status("gather", f"final gather at {len(points.positions)} points", 0.7)
-        res = _reconstruct(points, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct, hits is not None,
+        res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct,
+                           hits is not None,
                            lights, env, caster, rng, channels, rep, report)
         report.add_stage("gather")
     finally:
@@ -268,7 +273,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     return BakeResult(res[0], res[1], report.as_dict(), h)
 
 
-def _reconstruct(points, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, lights, env,
+def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, lights, env,
                  caster, rng, channels, rep, report):
     pos_in = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
     nrm_in = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
@@ -291,8 +296,8 @@ def _reconstruct(points, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, 
     leaf_patch = np.full(len(pos), -1)
     on = k >= 0
     if on.any():
-        bary = _points_bary(BakePoints(pos[on], nrm[on], k[on]), v, tris_all[to_kept >= 0])
-        leaf = h.locate(k[on], bary)
+        bary = barycentric(v[tris_all[to_kept >= 0][k[on]]], pos[on])
+        leaf = h.locate(k[on], np.clip(bary, 0, 1) / np.maximum(np.clip(bary, 0, 1).sum(1, keepdims=True), 1e-300))
         lpos = np.full(len(h), -1)
         lpos[t.leaves] = np.arange(len(t.leaves))
         side = (np.einsum("nc,nc->n", nrm[on], h.normal[leaf]) < 0).astype(np.int64)

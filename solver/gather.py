@@ -19,6 +19,7 @@ from .hierarchy import Hierarchy, children_of, sample_triangles
 NEAR = 0.5  # open an element whose size exceeds this fraction of its distance
 MAX_VIRTUAL_DEPTH = 3  # extra splits of a partly visible leaf (4**3 sub-triangles)
 RAYS = 4
+SMALL = 2e-3  # sources below this share of a point's unoccluded total get one shadow ray
 POINT_BLOCK = 128
 
 
@@ -37,6 +38,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
         e_id = np.tile(roots, len(idx))
         tri = h.tri[e_id]
         depth = np.zeros(len(e_id), dtype=np.int8)
+        first = True
         while len(p_id):
             p, n = points[p_id], normals[p_id]
             rel = tri - p[:, None, :]
@@ -53,15 +55,21 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             open_real = real_kids & near
             f = point_polygon(p, n, tri)
             test = ~open_real & (f > 0)
-            ti = np.flatnonzero(test)
+            contrib = f * b.mean(axis=1)
+            if first:  # each point's unoccluded total from the top level sets what counts as small
+                total = np.bincount(p_id - a, weights=contrib, minlength=len(idx))
+                first = False
+            small = contrib < SMALL * total[p_id - a]
             vis = np.ones(len(p_id))
-            if len(ti):
+            for ti, rays in ((np.flatnonzero(test & ~small), RAYS), (np.flatnonzero(test & small), 1)):
+                if len(ti) == 0:
+                    continue
                 side_n = h.normal[e_id[ti]] * np.where(side_from(p[ti], c[ti], h.normal[e_id[ti]]), -1.0, 1.0)[:, None]
-                targets = sample_triangles(tri[ti], RAYS, rng)
-                ok = caster.visible(np.repeat(p[ti], RAYS, 0), targets.reshape(-1, 3), np.repeat(n[ti], RAYS, 0),
-                                    np.repeat(side_n, RAYS, 0))
-                vis[ti] = ok.reshape(-1, RAYS).mean(axis=1)
-            partial = test & (vis > 0) & (vis < 1)
+                targets = sample_triangles(tri[ti], rays, rng)
+                ok = caster.visible(np.repeat(p[ti], rays, 0), targets.reshape(-1, 3), np.repeat(n[ti], rays, 0),
+                                    np.repeat(side_n, rays, 0))
+                vis[ti] = ok.reshape(-1, rays).mean(axis=1)
+            partial = test & ~small & (vis > 0) & (vis < 1)
             open_virtual = partial & ~real_kids & (depth < MAX_VIRTUAL_DEPTH)
             open_virtual |= test & near & ~real_kids & (depth < 1)
             open_kids = open_real | (partial & real_kids)

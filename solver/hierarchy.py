@@ -22,6 +22,18 @@ def triangle_frames(tri: np.ndarray):
     return 0.5 * length, normal, tri.mean(axis=1)
 
 
+def barycentric(t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(N,3) barycentric coordinates of points p (N,3) projected into triangles t (N,3,3)."""
+    e0, e1 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    d = p - t[:, 0]
+    g00, g01, g11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d0, d1 = (d * e0).sum(1), (d * e1).sum(1)
+    det = np.maximum(g00 * g11 - g01 * g01, 1e-300)
+    b1 = (g11 * d0 - g01 * d1) / det
+    b2 = (g00 * d1 - g01 * d0) / det
+    return np.stack([1 - b1 - b2, b1, b2], 1)
+
+
 def children_of(tri: np.ndarray) -> np.ndarray:
     """(N,3,3) -> (N,4,3,3) midpoint subdivision."""
     v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]

@@ -17,6 +17,7 @@ from .hierarchy import QUAD_BARY, Hierarchy
 PAIR_CHUNK = 1 << 15
 VIS_RAYS = 4
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
+MAX_DEPTH = 6  # levels below an input triangle (edges 1/64 of its own)
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
 
 
@@ -103,7 +104,9 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     # an element across the other's plane sends to (or sees) both of its sides, which one
     # link cannot hold: flag it with its whole throughput so refinement splits it
     across = straddles(h, b, a) | straddles(h, a, b)
-    dG = dg0 * vis + g0 * partial * 0.5 + G * across
+    # constant elements misrepresent a close, strong transfer (corners): the error of the
+    # piecewise-constant basis grows like (size / distance)^2 times the transfer itself
+    dG = dg0 * vis + g0 * partial * 0.5 + G * across + G * np.minimum(ratio, 1.0) ** 2
     side_a = (sa < 0).astype(np.int8)
     side_b = (sb < 0).astype(np.int8)
     si = np.where(swap, side_b, side_a)
@@ -168,7 +171,7 @@ def refine(h: Hierarchy, links: Links, chosen: np.ndarray, caster, rng, total_ar
     across_i, across_j = straddles(h, i, j), straddles(h, j, i)
     split_i = np.where(across_i != across_j, across_i, h.area[i] >= h.area[j])
     big = np.where(split_i, i, j)
-    ok = h.area[big] > MIN_RELATIVE_AREA * total_area
+    ok = (h.area[big] > MIN_RELATIVE_AREA * total_area) & (h.level[big] < MAX_DEPTH)
     chosen, i, j, split_i, big = chosen[ok], i[ok], j[ok], split_i[ok], big[ok]
     keep = np.ones(len(links), dtype=bool)
     keep[chosen] = False

@@ -69,7 +69,7 @@ class Transport:
         return np.stack([self.push(self.gather(b[:, c])) for c in range(b.shape[1])], 1)
 
 
-def _cg(apply_m, diag, rhs, x0):
+def _cg(apply_m, diag, rhs, x0, check=None):
     """Jacobi-preconditioned CG for one SPD system; returns (x, iterations, relative residual)."""
     x = x0.copy()
     r = rhs - apply_m(x)
@@ -91,6 +91,8 @@ def _cg(apply_m, diag, rhs, x0):
         r -= alpha * q
         it += 1
         res = np.linalg.norm(r) / norm_b
+        if check is not None and it % 8 == 0:
+            check()  # cancellation stays responsive during long stiff solves
         z = r / diag
         rz_new = r @ z
         p = z + (rz_new / rz) * p
@@ -98,7 +100,7 @@ def _cg(apply_m, diag, rhs, x0):
     return x, it, res
 
 
-def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=None):
+def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=None, check=None):
     """B (n, C) from emitted radiosity E (n, C) and reflectance rho (n, C) on leaf patches."""
     out = emitted.copy()
     stats = []
@@ -113,13 +115,13 @@ def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=No
         fixed = np.where(unknown, 0.0, emitted[:, c])
         rhs = np.where(unknown, d * emitted[:, c] + t.apply(fixed), 0.0)
         x0 = np.where(unknown, guess[:, c] if guess is not None else emitted[:, c], 0.0)
-        x, it, res = _cg(apply_m, d, rhs, x0)
+        x, it, res = _cg(apply_m, d, rhs, x0, check)
         out[:, c] = np.where(unknown, x, emitted[:, c])
         stats.append((it, res))
     return out, stats
 
 
-def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray):
+def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, check=None):
     """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel."""
     n, channels = rho.shape
     out = np.zeros((n, channels))
@@ -133,7 +135,7 @@ def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray):
             return np.where(unknown, d * xu - t.apply(xu), 0.0)
 
         rhs = np.where(unknown, detector, 0.0)
-        w, it, res = _cg(apply_m, d, rhs, rhs / d)
+        w, it, res = _cg(apply_m, d, rhs, rhs / d, check)
         w = np.where(unknown, w, 0.0)
         out[:, c] = np.where(unknown, d * w, detector + t.apply(w))
         stats.append((it, res))
