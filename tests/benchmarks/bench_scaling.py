@@ -63,10 +63,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cuts", default="4,6,9,13,16")
     ap.add_argument("--csv", default=os.path.join(ROOT, "out", "benchmarks", "scaling.csv"))
+    ap.add_argument("--png", default="", help="also plot time and memory vs triangles to this file")
+    ap.add_argument("--plot-only", action="store_true", help="plot --csv to --png without baking")
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
         return child(args.child)
+    if args.plot_only:
+        return plot(args.csv, args.png)
     rows = []
     for n in [0] + [int(c) for c in args.cuts.split(",")]:
         p = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", str(n)], cwd=ROOT,
@@ -102,6 +106,53 @@ def main(argv=None):
         if rows and rows[0]["cuts"] == 0:
             w.writerow([0, "", f"{rows[0]['peak_rss_mb']:.1f}", "", "", "baseline (imports only)", ""])
     print(f"scaling: wrote {os.path.relpath(args.csv, ROOT)}")
+    if args.png:
+        plot(args.csv, args.png)
+    return 0
+
+
+def plot(csv_path, png_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    base = [float(r["peak_rss_mb"]) for r in rows if r["triangles"] == "0"]
+    rows = [r for r in rows if r["triangles"] != "0"]
+    t = np.array([float(r["triangles"]) for r in rows])
+    sec = np.array([float(r["seconds"]) for r in rows])
+    mem = np.array([float(r["peak_rss_mb"]) for r in rows])
+    link = np.array([json.loads(r["stages"]).get("link", np.nan) for r in rows])
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6), dpi=100)
+    k = np.polyfit(np.log(t), np.log(sec), 1)[0]
+    ax[0].loglog(t, sec, "o-", label=f"whole bake (~T^{k:.2f})")
+    kl = np.polyfit(np.log(t), np.log(link), 1)[0]
+    ax[0].loglog(t, link, "s--", label=f"linking stage (~T^{kl:.2f})")
+    ax[0].set_xlabel("triangles")
+    ax[0].set_ylabel("wall time [s]")
+    ax[0].legend(fontsize=8)
+    ax[0].grid(True, which="both", alpha=0.3)
+    above = mem - (base[0] if base else 0.0)
+    km = np.polyfit(np.log(t), np.log(np.maximum(above, 1.0)), 1)[0]
+    ax[1].loglog(t, mem, "o-", label=f"peak RSS (above baseline ~T^{km:.2f})")
+    if base:
+        ax[1].axhline(base[0], color="0.5", ls=":", label=f"baseline (imports) {base[0]:.0f} MB")
+    ax[1].set_xlabel("triangles")
+    ax[1].set_ylabel("peak resident memory [MB]")
+    ax[1].legend(fontsize=8)
+    ax[1].grid(True, which="both", alpha=0.3)
+    from matplotlib.ticker import NullFormatter
+
+    for a in ax:
+        a.xaxis.set_minor_formatter(NullFormatter())
+        a.yaxis.set_minor_formatter(NullFormatter())
+    fig.suptitle("our bake, closed box, threshold 0.1, importance off", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png_path)
+    plt.close(fig)
+    print(f"scaling: wrote {png_path}")
     return 0
 
 

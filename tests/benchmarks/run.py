@@ -58,7 +58,7 @@ THRESHOLDS = [0.2, 0.1, 0.05, 0.02, 0.01, 0.005]
 SAMPLES = [4, 16, 64, 256, 1024, 4096, 16384]
 QUICK_SCENES = ["squares_parallel", "squares_perpendicular", "furnace"]
 TARGETS = [0.05, 0.02, 0.01, 0.005]
-CORNELL_BUDGET = 300.0
+CORNELL_BUDGET = 240.0
 CYCLES_SEED = 1
 METHODS = ["ours", "ours, no importance", "Cycles"]
 COLORS = {"ours": "tab:blue", "ours, no importance": "tab:green", "Cycles": "tab:red"}
@@ -343,7 +343,7 @@ def plot(res, path):
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time of the bake [s]")
-    ax.set_ylabel("relative RMS error [%]")
+    ax.set_ylabel("relative RMS error [%] (shown >= 0.001 %)")
     ax.set_title(f"{info['scene']}: {info['title']}", fontsize=9)
     ax.grid(True, which="both", alpha=0.25)
     ax.legend(fontsize=6.5, loc="center left", bbox_to_anchor=(1.01, 0.5))
@@ -393,14 +393,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="smoke run: small scenes, one threshold, 4 and 16 spp")
     ap.add_argument("--scenes", default="", help="comma-separated scene names (default: all; --quick: 3 small)")
-    ap.add_argument("--budget", type=float, default=0.0, help="seconds per method per scene (default 90, quick 20)")
+    ap.add_argument("--budget", type=float, default=0.0, help="seconds per method per scene (default 75, quick 20)")
     ap.add_argument("--scene-budget", default="", help="per-scene budgets, e.g. cornell=300,two_rooms=120 "
                     "(default: cornell=%g unless --quick)" % CORNELL_BUDGET)
     ap.add_argument("--thresholds", default="", help="comma-separated error thresholds for our bake")
     ap.add_argument("--samples", default="", help="comma-separated Cycles sample counts")
     ap.add_argument("--out", default="", help="output directory (default out/benchmarks; --docs: docs/benchmarks)")
     ap.add_argument("--docs", action="store_true", help="write into docs/benchmarks/ and docs/benchmarks.md")
-    ap.add_argument("--timeout", type=float, default=0.0, help="seconds before a scene's worker is stopped")
+    ap.add_argument("--timeout", type=float, default=0.0,
+                    help="seconds before a scene's worker is stopped (default 4 x its budget + 180)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--json", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -408,7 +409,7 @@ def main(argv=None):
 
     thresholds = [float(x) for x in args.thresholds.split(",") if x] or ([0.2] if args.quick else THRESHOLDS)
     samples = [int(x) for x in args.samples.split(",") if x] or ([4, 16] if args.quick else SAMPLES)
-    budget = args.budget or (20.0 if args.quick else 90.0)
+    budget = args.budget or (20.0 if args.quick else 75.0)
     budgets = {} if args.quick else {"cornell": max(budget, CORNELL_BUDGET)}
     for item in filter(None, args.scene_budget.split(",")):
         k, v = item.split("=")
@@ -483,7 +484,7 @@ def main(argv=None):
         fd, jpath = tempfile.mkstemp(prefix=f"bench-{name}-", suffix=".json")
         os.close(fd)
         b = budgets.get(name, budget)
-        deadline_s = timeout or (3 * 3 * b + 900)
+        deadline_s = timeout or (4 * b + 180)  # 3 sweeps of ~b each, one overshoot, set-up
         cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, "--json", jpath, "--budget", str(b),
                "--thresholds", ",".join(map(str, thresholds)), "--samples", ",".join(map(str, samples))]
         t0 = time.perf_counter()
