@@ -54,7 +54,7 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, HERE)
 
-THRESHOLDS = [0.2, 0.1, 0.05, 0.02, 0.01, 0.005]
+THRESHOLDS = [0.2, 0.05, 0.02, 0.01, 0.005]
 SAMPLES = [4, 16, 64, 256, 1024, 4096, 16384]
 QUICK_SCENES = ["squares_parallel", "squares_perpendicular", "furnace"]
 TARGETS = [0.05, 0.02, 0.01, 0.005]
