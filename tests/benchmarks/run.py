@@ -131,10 +131,8 @@ def run_scene(name, thresholds, samples, budget, log, checkpoint=lambda res: Non
     pos, nrm, obj, keep = bench_scenes.vertex_table(bs)
     view = bench_scenes.visible_vertices(bs) & keep
     ref = bench_reference.load(bs)
-    if ref is None:
-        log(f"{name}: no reference stored: making one ({bench_reference.DEFAULT_SAMPLES.get(name, 8192)} spp)")
-        bench_reference.make(bs, bench_reference.DEFAULT_SAMPLES.get(name, 8192), cache=True, log=log)
-        ref = bench_reference.load(bs)
+    if ref is None:  # not made inside a timed run: it takes minutes to an hour
+        raise RuntimeError(f"no reference for {name}: run tests/benchmarks/bench_reference.py --scenes {name}")
     scene, pts, corner_vertex, nv = bench_scenes.to_solver(bs)
     info = {"scene": name, "title": bs.title, "triangles": bench_scenes.triangle_count(bs), "vertices": int(len(pos)),
             "scored": int(keep.sum()), "in_view": int(view.sum()), "reference": ref.kind, "quantity": bs.quantity,
