@@ -26,6 +26,7 @@ TOLERANCE = 0.02
 # Solver settings for the comparison: what a user would pick for a final bake.
 ERROR_THRESHOLD = 0.05
 TIME_LIMIT = 120.0
+MAX_ELEMENTS = 500_000  # the add-on's default, not the plumbing tests' small budget
 
 pytestmark = pytest.mark.skipif(not os.path.exists(REFERENCE), reason="Cornell reference not made yet")
 
@@ -75,7 +76,7 @@ def camera_visible(objs):
 def bake_and_compare(use_importance):
     objs = cornell(grid=8)
     configure(use_importance=use_importance, error_threshold=ERROR_THRESHOLD, time_limit=TIME_LIMIT,
-              selection="ALL")
+              max_elements=MAX_ELEMENTS, selection="ALL")
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     ref, ref_pos = load_reference()
     visible = camera_visible(objs) if use_importance else None
