@@ -80,20 +80,24 @@ def bake_and_compare(use_importance):
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     ref, ref_pos = load_reference()
     visible = camera_visible(objs) if use_importance else None
-    ours_all, ref_all = [], []
+    ours_all, ref_all, per_object = [], [], {}
     for name, ob in objs.items():
         if name in ("camera", "light"):
             continue
         pos = np.array([ob.matrix_world @ v.co for v in ob.data.vertices])
         np.testing.assert_allclose(pos, ref_pos[name], atol=1e-5)
         mask = visible[name] if visible is not None else slice(None)
-        ours_all.append(colors(ob)[:, :3][mask])
-        ref_all.append(ref[name][mask])
+        ours, theirs = colors(ob)[:, :3][mask], ref[name][mask]
+        if len(ours):
+            per_object[name] = f"{rel_rms(ours, theirs):.3f} (mean {ours.mean() / theirs.mean() - 1:+.3f})"
+        ours_all.append(ours)
+        ref_all.append(theirs)
     ours_all, ref_all = np.concatenate(ours_all), np.concatenate(ref_all)
     err = rel_rms(ours_all, ref_all)
     rep = json.loads(bpy.context.scene.radiosity.last_report)
     print(f"Cornell importance={use_importance}: relative RMS {err:.4f} over {len(ours_all)} vertices; "
-          f"{rep['seconds']:.1f} s, {rep['elements']} elements, {rep['links']} links, error est. {rep['error']}")
+          f"{rep['seconds']:.1f} s, {rep['elements']} elements, {rep['links']} links, error est. {rep['error']}; "
+          f"per object: {per_object}")
     return err
 
 
