@@ -47,6 +47,11 @@ def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
     return np.clip(ratio, 0.0, CLOSURE_LIMIT)
 
 
+def _unit_bary(b):
+    b = np.clip(b, 0, 1)
+    return b / np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
+
+
 def _validate_settings(s: Settings):
     if not (np.isfinite(s.error_threshold) and s.error_threshold > 0):
         raise SceneError(f"error_threshold must be > 0 (got {s.error_threshold})")
@@ -175,6 +180,18 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         report.add_stage("link")
 
         t0 = time.perf_counter()
+        # bake points as (input triangle, barycentric, side) for locating them among the leaves
+        bp_tri = to_kept[np.clip(np.asarray(points.triangles, dtype=np.int64), 0, len(to_kept) - 1)]
+        bp_ok = (np.asarray(points.triangles) >= 0) & (bp_tri >= 0)
+        bake_root = bp_tri[bp_ok]
+        bake_bary = _unit_bary(barycentric(v[tris[bake_root]], np.asarray(points.positions, float)[bp_ok]))
+        bake_side = (np.einsum("nc,nc->n", np.asarray(points.normals, float)[bp_ok], h.normal[bake_root]) < 0)
+
+        def pos_of(root_ids, bary):
+            where = np.full(len(h), -1)
+            where[h.leaves()] = np.arange(len(h.leaves()))
+            return where[h.locate(root_ids, bary)]
+
         b_node_prev = None
         eps = None
         leaves_before = 0
@@ -213,7 +230,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             else:
                 was = np.where(leaves < len(b_node_prev) // 2, leaves, h.parent[leaves])
                 prev = b_node_prev[np.repeat(2 * was, 2) + np.tile([0, 1], len(leaves))]
-                est = float((psi * np.abs(b - prev)).sum() / max((psi * b).sum(), 1e-300))
+                # weighted by how much the bake points see each patch (K^T n): the final
+                # gather takes the first bounce itself, so only sources seen from them matter
+                seen = t.apply(np.bincount(2 * pos_of(bake_root, bake_bary) + bake_side, minlength=t.n)
+                               / t.area_leaf)[:, None]
+                if hits is not None:
+                    seen = seen * (psi > 0)
+                est = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
             b_node_prev = b_node
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
@@ -227,8 +250,14 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             # the change estimate means something only after a round that refined enough
             if (rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold) or rnd == MAX_ROUNDS:
                 break
+            if rnd > 1 and grew < 1.02:
+                report.stop_reason = "refinement exhausted (depth limit)"
+                break
             if settings.time_limit and time.perf_counter() - t0 > settings.time_limit:
                 report.stop_reason = "time limit"
+                break
+            if len(links) == 0:  # nothing exchanges light: no refinement to do
+                report.stop_reason = "no links to refine"
                 break
             # a falling threshold: first the worst 1 % of the links, then 4x lower each round
             eps = np.percentile(err, 99) if eps is None else eps / 4
@@ -296,8 +325,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
     leaf_patch = np.full(len(pos), -1)
     on = k >= 0
     if on.any():
-        bary = barycentric(v[tris_all[to_kept >= 0][k[on]]], pos[on])
-        leaf = h.locate(k[on], np.clip(bary, 0, 1) / np.maximum(np.clip(bary, 0, 1).sum(1, keepdims=True), 1e-300))
+        leaf = h.locate(k[on], _unit_bary(barycentric(v[tris_all[to_kept >= 0][k[on]]], pos[on])))
         lpos = np.full(len(h), -1)
         lpos[t.leaves] = np.arange(len(t.leaves))
         side = (np.einsum("nc,nc->n", nrm[on], h.normal[leaf]) < 0).astype(np.int64)

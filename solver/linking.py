@@ -106,7 +106,8 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     across = straddles(h, b, a) | straddles(h, a, b)
     # constant elements misrepresent a close, strong transfer (corners): the error of the
     # piecewise-constant basis grows like (size / distance)^2 times the transfer itself
-    dG = dg0 * vis + g0 * partial * 0.5 + G * across + G * np.minimum(ratio, 1.0) ** 2
+    small_ratio = h.size[a] / np.maximum(np.linalg.norm(cb - ca, axis=1), 1e-300)
+    dG = dg0 * vis + g0 * partial * 0.5 + G * across + G * np.minimum(small_ratio, 1.0) ** 2
     side_a = (sa < 0).astype(np.int8)
     side_b = (sb < 0).astype(np.int8)
     si = np.where(swap, side_b, side_a)
@@ -167,9 +168,13 @@ def refine(h: Hierarchy, links: Links, chosen: np.ndarray, caster, rng, total_ar
     Links whose elements are both at the minimum size stay as they are.
     """
     i, j = links.i[chosen], links.j[chosen]
-    # split the larger element, or the one lying across the other's plane
+    # split the smaller element: the receiver quadrature runs over it and the contour is exact
+    # over the larger, so that is where the error lives -- unless one lies across the other's
+    # plane (split that one) or the larger is partly hidden (split the larger)
     across_i, across_j = straddles(h, i, j), straddles(h, j, i)
-    split_i = np.where(across_i != across_j, across_i, h.area[i] >= h.area[j])
+    g0_share = links.G[chosen] / np.maximum(links.dG[chosen], 1e-300)
+    larger_i = h.area[i] >= h.area[j]
+    split_i = np.where(across_i != across_j, across_i, np.where(g0_share < 1.0, larger_i, ~larger_i))
     big = np.where(split_i, i, j)
     ok = (h.area[big] > MIN_RELATIVE_AREA * total_area) & (h.level[big] < MAX_DEPTH)
     chosen, i, j, split_i, big = chosen[ok], i[ok], j[ok], split_i[ok], big[ok]
