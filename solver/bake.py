@@ -21,6 +21,7 @@ MAX_REFLECTANCE = 0.999
 ELEMENT_LIGHT_SAMPLES = 16
 POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
+EXHAUSTED = 1.15  # a round adding fewer leaves than this factor ends refinement
 MIN_GROWTH = 1.2  # a round must add this factor of leaves before its change counts as converged
 ESCAPE_RAYS = 16
 CLOSURE_LIMIT = 1.25  # most a row of form factors is scaled up by
@@ -250,7 +251,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             # the change estimate means something only after a round that refined enough
             if (rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold) or rnd == MAX_ROUNDS:
                 break
-            if rnd > 1 and grew < 1.02:
+            if rnd > 1 and grew < EXHAUSTED:
                 report.stop_reason = "refinement exhausted (depth limit)"
                 break
             if settings.time_limit and time.perf_counter() - t0 > settings.time_limit:

@@ -45,8 +45,8 @@ class Reporter:
             raise Cancelled("bake cancelled")
 
     def emit(self, kind, stage, message="", fraction=None):
-        if fraction is not None:
-            self.fraction = float(fraction)
+        if fraction is not None:  # progress never runs backwards
+            self.fraction = max(self.fraction, min(1.0, float(fraction)))
         if kind == "WARN":
             self.warnings.append(message)
         if self.on_event is not None:
