@@ -21,6 +21,9 @@ MAX_REFLECTANCE = 0.999
 ELEMENT_LIGHT_SAMPLES = 16
 POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
+# Refinement converges roughly geometrically (factor r ~ 0.75 per round on the Cornell box), so
+# the error left after a round that changed the solution by d is about d r / (1 - r) = 3 d.
+CHANGE_TO_ERROR = 3.0
 EXHAUSTED = 1.15  # a round adding fewer leaves than this factor ends refinement
 MIN_GROWTH = 1.2  # a round must add this factor of leaves before its change counts as converged
 ESCAPE_RAYS = 16
@@ -237,7 +240,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                                / t.area_leaf)[:, None]
                 if hits is not None:
                     seen = seen * (psi > 0)
-                est = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
+                change = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
+                est = CHANGE_TO_ERROR * change
             b_node_prev = b_node
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
