@@ -104,8 +104,9 @@ def bake_and_compare(use_importance):
 # Measured 2026-12-13 with the solver at commit c3c9659 (2 cores): the tolerance is not met yet.
 SOLVER_NOT_ACCURATE_YET = pytest.mark.xfail(
     strict=False,
-    reason="solver accuracy: relative RMS 6.2 % (importance off, all vertices) and 11.4 % (importance on, "
-           "visible vertices) at error 0.05; 2.15 % at error 0.01 (170 s, 399k elements); tolerance 2 %")
+    reason="solver accuracy (measured 2026-12-13 at error 0.05): relative RMS 2.15 % (importance off, all "
+           "vertices, 157 s, 399k elements) and 4.1 % (importance on, camera-visible vertices; tall block "
+           "12.9 %); tolerance 2 %")
 
 
 @SOLVER_NOT_ACCURATE_YET
