@@ -337,6 +337,10 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
         leaf_patch[on] = 2 * lpos[leaf] + side
         if use_imp:
             gather[on] = psi[leaf_patch[on]].max(axis=1) > 0
+            # corners of one vertex are averaged into its colour (POINT domain): if the camera
+            # needs any of them, gather them all
+            at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1]
+            gather = (np.bincount(at.reshape(-1), weights=gather, minlength=len(pos)) > 0)[at.reshape(-1)]
     n_skip = int((~gather).sum())
     if n_skip:
         report.skip("gather", f"{n_skip} bake points have zero importance: element values used, no gather")
