@@ -318,8 +318,14 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
     if n_all == 0:
         return combined, lighting
     nrm_in = nrm_in / np.maximum(np.linalg.norm(nrm_in, axis=1, keepdims=True), 1e-300)
-    # corners at one position with one normal on one face plane give one value
-    key = np.round(np.concatenate([pos_in / caster.diagonal * 1e7, nrm_in * 1e6], axis=1)).astype(np.int64)
+    # corners are gathered from just inside their own face (see the nudge below), so only
+    # corners with the same position, normal and face direction are one point: where a block
+    # stands on the floor, the corners under it and beside it differ, as in Cycles
+    safe = np.clip(tri_in, 0, len(tris_all) - 1)
+    toward = v[tris_all[safe]].mean(axis=1) - pos_in
+    toward /= np.maximum(np.linalg.norm(toward, axis=1, keepdims=True), 1e-300)
+    key = np.round(np.concatenate([pos_in / caster.diagonal * 1e7, nrm_in * 1e6, toward * 1e3],
+                                  axis=1)).astype(np.int64)
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     pos, nrm, tri = pos_in[first], nrm_in[first], tri_in[first]
