@@ -139,7 +139,6 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if scene.detectors:
                 rep.status("detector", "tracing camera rays", 0.02)
                 hits = trace_detectors(scene.detectors, caster, v, tris)
-                report.detector_rays = int(sum(1 for _ in scene.detectors))
                 if len(hits.weight) == 0:
                     rep.warn("detector", "no camera sees any surface: baking view-independently")
                     hits = None

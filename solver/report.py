@@ -16,7 +16,6 @@ class RunReport:
         self.warnings: list[str] = []
         self.importance = False
         self.stop_reason = "error threshold reached"
-        self.detector_rays = 0
         self.totals: dict = {}
 
     def elapsed(self) -> float:
