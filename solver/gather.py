@@ -47,7 +47,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             side = (np.einsum("nc,nc->n", p - c, h.normal[e_id]) < 0).astype(np.int64)
             b = b_node[2 * e_id + side]
             live = ahead & (b.max(axis=1) > 0)
-            p_id, e_id, tri, depth, b, p, n, c = (x[live] for x in (p_id, e_id, tri, depth, b, p, n, c))
+            p_id, e_id, tri, depth, b, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, b, p, n, c, side))
             dist = np.linalg.norm(c - p, axis=1)
             real_kids = (depth == 0) & (h.child[e_id] >= 0)
             sz = np.where(depth == 0, size[e_id], size[e_id] / 2.0 ** depth)
@@ -64,7 +64,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             for ti, rays in ((np.flatnonzero(test & ~small), RAYS), (np.flatnonzero(test & small), 1)):
                 if len(ti) == 0:
                     continue
-                side_n = h.normal[e_id[ti]] * np.where(side_from(p[ti], c[ti], h.normal[e_id[ti]]), -1.0, 1.0)[:, None]
+                side_n = h.normal[e_id[ti]] * (1.0 - 2.0 * side[ti])[:, None]  # the source's side facing p
                 targets = sample_triangles(tri[ti], rays, rng)
                 ok = caster.visible(np.repeat(p[ti], rays, 0), targets.reshape(-1, 3), np.repeat(n[ti], rays, 0),
                                     np.repeat(side_n, rays, 0))
@@ -89,7 +89,3 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             on_progress(min(n_pts, a + POINT_BLOCK) / n_pts)
     return out
 
-
-def side_from(p, c, normal):
-    """True where the point lies behind the element (sees its back side)."""
-    return np.einsum("nc,nc->n", p - c, normal) < 0
