@@ -36,6 +36,45 @@ class BakeResult:
     lighting: np.ndarray  # (P, 3) irradiance / pi
     report: dict
     hierarchy: Hierarchy | None = None
+    solution: "Solution | None" = None  # the solved hierarchy, for evaluating more points
+
+    def evaluate(self, points: BakePoints, on_event=None, cancel=None):
+        """(combined, lighting) at further points on the solved scene (texels, refined-mesh vertices)."""
+        return self.solution.evaluate(points, on_event, cancel)
+
+
+@dataclass
+class Solution:
+    """Everything the final gather needs, kept so more points can be gathered after the bake."""
+    scene: Scene
+    settings: Settings
+    v: np.ndarray
+    tris_all: np.ndarray
+    to_kept: np.ndarray
+    rho_all: np.ndarray
+    emit_all: np.ndarray
+    hierarchy: Hierarchy
+    transport: Transport
+    b: np.ndarray  # (2 leaves, channels) radiosity per leaf side
+    psi: np.ndarray  # (2 leaves, channels) importance per leaf side
+    direct: np.ndarray  # (elements, 2, channels) first-shot irradiance
+    use_importance: bool
+    lights: list
+    environment: np.ndarray
+    channels: int
+
+    def evaluate(self, points: BakePoints, on_event=None, cancel=None):
+        rep = Reporter(on_event, cancel)
+        report = RunReport(self.settings)
+        caster = RayCaster(self.v, self.tris_all[self.to_kept >= 0], self.settings.threads)
+        try:
+            rng = np.random.default_rng(self.settings.seed + 1)
+            return _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all,
+                                self.hierarchy, self.transport, self.b, self.psi, self.direct,
+                                self.use_importance, self.lights, self.environment, caster, rng,
+                                self.channels, rep, report)
+        finally:
+            caster.close()
 
 
 def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
@@ -303,7 +342,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     report.finish(caster, h, links)
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
-    return BakeResult(res[0], res[1], report.as_dict(), h)
+    solution = Solution(scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
+                        hits is not None, lights, env, channels)
+    return BakeResult(res[0], res[1], report.as_dict(), h, solution)
 
 
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, lights, env,

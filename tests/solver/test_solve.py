@@ -86,3 +86,19 @@ def test_invalid_settings_fail_before_any_work(bad):
     s = Builder().box((0, 0, 0), (1, 1, 1), emit=(1, 1, 1)).scene()
     with pytest.raises(SceneError):
         bake(s, centroid_points(s), Settings(**bad))
+
+
+def test_evaluate_more_points_on_the_solved_scene():
+    """Points gathered after the bake (texels, refined-mesh vertices) see the same solution:
+    the bake's own points gathered again agree within 3 % per point (a fresh shadow-ray seed;
+    partly hidden sources are sampled with a few stratified rays) and 0.3 % on average."""
+    b = Builder().box((0, 0, 0), (1, 1, 1), n=3, rho=(0.6, 0.5, 0.4))
+    b.grid((0.4, 0.4, 0.8), (0, 0.2, 0), (0.2, 0, 0), emit=(5.0, 5.0, 5.0), rho=(0, 0, 0))
+    s = b.scene()
+    pts = centroid_points(s)
+    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.05))
+    comb, lit = r.evaluate(pts)
+    lit_ok = r.lighting[:, 0] > 1e-3 * r.lighting[:, 0].max()
+    np.testing.assert_allclose(lit[lit_ok], r.lighting[lit_ok], rtol=0.03)
+    np.testing.assert_allclose(comb[lit_ok], r.combined[lit_ok], rtol=0.03)
+    assert abs(lit.sum() / r.lighting.sum() - 1) < 3e-3
