@@ -13,7 +13,7 @@ from .gather import gather_irradiance
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric
 from .linking import initial_links, link_errors, refine
 from .report import RunReport
-from .scene import BakePoints, Scene, SceneError, Settings
+from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import Transport, solve_importance, solve_radiosity
 from .visibility import RayCaster
 
@@ -95,26 +95,44 @@ def _unit_bary(b):
     return b / np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
 
 
-def _validate_settings(s: Settings):
-    if not (np.isfinite(s.error_threshold) and s.error_threshold > 0):
-        raise SceneError(f"error_threshold must be > 0 (got {s.error_threshold})")
-    if int(s.max_elements) < 1:
-        raise SceneError(f"max_elements must be >= 1 (got {s.max_elements})")
-    if not (np.isfinite(s.time_limit) and s.time_limit >= 0):
-        raise SceneError(f"time_limit must be >= 0 seconds (got {s.time_limit})")
+def _validate_settings(s: Settings, scene: Scene | None = None, points: BakePoints | None = None):
+    """One-line SceneError for settings, array shapes or cameras that cannot work (before any work)."""
+    def number(name, x, ok, want, integer=False):
+        real = isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+        if not (real and np.isfinite(x) and ok(x) and (not integer or float(x).is_integer())):
+            raise SceneError(f"{name} must be {want} (got {x!r})")
+
+    number("error_threshold", s.error_threshold, lambda x: x > 0, "a number > 0")
+    number("max_elements", s.max_elements, lambda x: x >= 1, "a whole number >= 1", True)
+    number("time_limit", s.time_limit, lambda x: x >= 0, "a finite number of seconds >= 0 (0 = no limit)")
+    number("seed", s.seed, lambda x: x >= 0, "a whole number >= 0", True)
+    number("threads", s.threads, lambda x: x >= 1, "a whole number >= 1", True)
+    if scene is not None and points is not None:
+        check_input(scene, points)
 
 
 def _clean_scene(scene: Scene, rep: Reporter):
-    """Finite, non-degenerate triangles; reflectance in [0, 0.999]; emission >= 0."""
+    """Finite, non-degenerate triangles; reflectance in [0, 0.999]; emission finite and >= 0."""
     v = np.asarray(scene.vertices, dtype=np.float64).reshape(-1, 3)
     tris = np.asarray(scene.triangles, dtype=np.int64).reshape(-1, 3)
     if len(tris) and (tris.min() < 0 or tris.max() >= len(v)):
         raise SceneError("triangle indices out of range")
-    rho = np.nan_to_num(np.asarray(scene.reflectance, dtype=np.float64).reshape(-1, 3), nan=0.0)
-    emit = np.nan_to_num(np.asarray(scene.emission, dtype=np.float64).reshape(-1, 3), nan=0.0, posinf=0.0)
+    rho_in = np.asarray(scene.reflectance, dtype=np.float64).reshape(-1, 3)
+    emit_in = np.asarray(scene.emission, dtype=np.float64).reshape(-1, 3)
+    for what, a in (("reflectance", rho_in), ("emission", emit_in)):
+        if not np.isfinite(a).all():
+            rep.warn("export", f"non-finite {what} on {int((~np.isfinite(a)).any(1).sum())} triangles set to 0")
+    rho = np.where(np.isfinite(rho_in), rho_in, 0.0)
+    emit = np.where(np.isfinite(emit_in), emit_in, 0.0)
     finite = np.isfinite(v[tris]).all(axis=(1, 2)) if len(tris) else np.zeros(0, bool)
     if (~finite).any():
         rep.warn("export", f"{int((~finite).sum())} triangles with NaN/inf coordinates ignored")
+    # a non-finite vertex would poison the scene's bounding box (ray offsets, embree's frame);
+    # only the ignored triangles use it, so any finite position will do
+    bad_v = ~np.isfinite(v).all(axis=1)
+    if bad_v.any():
+        v = v.copy()
+        v[bad_v] = v[~bad_v][0] if (~bad_v).any() else 0.0
     t = np.where(finite[:, None, None], v[tris], 0.0)
     area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
     extent = np.linalg.norm(np.ptp(t[finite].reshape(-1, 3), axis=0)) if finite.any() else 0.0
@@ -128,6 +146,20 @@ def _clean_scene(scene: Scene, rep: Reporter):
     rho = np.clip(rho, 0.0, MAX_REFLECTANCE)
     emit = np.maximum(emit, 0.0)
     return v, tris, rho, emit, usable
+
+
+def _clean_points(points: BakePoints, v: np.ndarray, rep: Reporter):
+    """Bake points with a NaN/inf position or normal are not gathered; (clean points, broken mask)."""
+    pos = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
+    nrm = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
+    broken = ~(np.isfinite(pos).all(axis=1) & np.isfinite(nrm).all(axis=1))
+    if not broken.any():
+        return points, broken
+    rep.warn("export", f"{int(broken.sum())} bake points with NaN/inf position or normal baked as 0")
+    pos, nrm = pos.copy(), nrm.copy()
+    pos[broken], nrm[broken] = v[0] if len(v) else 0.0, (0.0, 0.0, 1.0)
+    tri = np.where(broken, -1, np.asarray(points.triangles, dtype=np.int64))
+    return BakePoints(pos, nrm, tri), broken
 
 
 def _emits(emit, usable, lights, env):
@@ -145,9 +177,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     settings = settings or Settings()
     rep = Reporter(on_event, cancel)
     report = RunReport(settings)
-    _validate_settings(settings)
+    _validate_settings(settings, scene, points)
     rep.status("export", "checking the scene", 0.0)
     v, tris_all, rho_all, emit_all, usable = _clean_scene(scene, rep)
+    points, broken = _clean_points(points, v, rep)
     env = np.maximum(np.nan_to_num(np.asarray(scene.environment, dtype=np.float64)), 0.0)
     emits, lights = _emits(emit_all, usable, scene.lights, env)
     if not emits:
@@ -344,7 +377,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     report.warnings = list(rep.warnings)
     solution = Solution(scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
                         hits is not None, lights, env, channels)
-    return BakeResult(res[0], res[1], report.as_dict(), h, solution)
+    combined, lighting = (np.where(broken[:, None], 0.0, x) for x in res)
+    return BakeResult(combined, lighting, report.as_dict(), h, solution)
 
 
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, lights, env,

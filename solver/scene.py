@@ -126,3 +126,60 @@ class Settings:
     time_limit: float = 0.0  # seconds for refinement, 0 = none
     seed: int = 0  # all sampling is deterministic given the seed
     threads: int = 2  # ray-casting threads
+
+
+def _shape(name, a, shape, kind="f"):
+    """a as an array of ``shape`` (None = any length), or a SceneError naming it."""
+    try:
+        arr = np.asarray(a, dtype=np.float64 if kind == "f" else np.int64)
+    except (TypeError, ValueError):
+        raise SceneError(f"{name} must be numeric") from None
+    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise SceneError(f"{name} has shape {arr.shape}, expected {want}")
+    return arr
+
+
+def _positive(name, x, allow_zero=False):
+    ok = isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and np.isfinite(x) \
+        and (x >= 0 if allow_zero else x > 0)
+    if not ok:
+        raise SceneError(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0 (got {x!r})")
+
+
+def check_camera(cam: Camera, k: int):
+    """One-line SceneError for a camera the detectors cannot use (before any work)."""
+    name = f"camera {k}"
+    res = cam.resolution
+    if len(res) != 2 or not all(isinstance(r, (int, np.integer)) and r >= 1 for r in res):
+        raise SceneError(f"{name}: resolution must be two whole numbers >= 1 (got {tuple(res)!r})")
+    if cam.projection not in ("PERSP", "ORTHO"):
+        raise SceneError(f"{name}: projection {cam.projection!r} is not PERSP or ORTHO")
+    if cam.projection == "PERSP":
+        _positive(f"{name}: lens", cam.lens)
+    else:
+        _positive(f"{name}: ortho_scale", cam.ortho_scale)
+    _positive(f"{name}: sensor_width", cam.sensor_width)
+    _positive(f"{name}: sensor_height", cam.sensor_height)
+    if cam.sensor_fit not in ("AUTO", "HORIZONTAL", "VERTICAL"):
+        raise SceneError(f"{name}: sensor_fit {cam.sensor_fit!r} is not AUTO, HORIZONTAL or VERTICAL")
+    for a in cam.pixel_aspect:
+        _positive(f"{name}: pixel_aspect", a)
+    _positive(f"{name}: weight", cam.weight, allow_zero=True)
+    if not (np.isfinite(_shape(f"{name}: position", cam.position, (3,))).all()
+            and np.isfinite(_shape(f"{name}: rotation", cam.rotation, (3, 3))).all()):
+        raise SceneError(f"{name}: position or rotation is not finite")
+
+
+def check_input(scene: Scene, points: BakePoints):
+    """Array shapes of the scene and the bake points agree; every camera is usable. One-line SceneError."""
+    _shape("vertices", scene.vertices, (None, 3))
+    t = len(_shape("triangles", scene.triangles, (None, 3), "i"))
+    _shape("reflectance", scene.reflectance, (t, 3))
+    _shape("emission", scene.emission, (t, 3))
+    _shape("environment", scene.environment, (3,))
+    p = len(_shape("bake points: positions", points.positions, (None, 3)))
+    _shape("bake points: normals", points.normals, (p, 3))
+    _shape("bake points: triangles", points.triangles, (p,), "i")
+    for k, cam in enumerate(scene.detectors):
+        check_camera(cam, k)
