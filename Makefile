@@ -7,6 +7,7 @@
 #   make bench-solver  the solver benchmark
 #   make bench         error vs time against Cycles (docs/benchmarks.md); BENCH_ARGS=--quick for a smoke run
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
+#   make fuzz          the property tests over random scenes with many examples (FUZZ_EXAMPLES)
 
 PYTHON ?= python3.11
 VENV   ?= .venv
@@ -15,15 +16,20 @@ PY      = $(VENV)/bin/python
 BPY_VERSION     = 5.0.1
 BPY42_VERSION   = 4.2.23
 VENV42          = .venv-bpy42
-REQUIREMENTS    = "numpy>=1.26,<2" "embreex==4.4.0.post1" pytest
+REQUIREMENTS    = "numpy>=1.26,<2" "embreex==4.4.0.post1" pytest hypothesis
 
-.PHONY: venv venv-bpy42 wheels build test test-blender test-solver test-bpy42 demo bench-solver clean
+.PHONY: venv venv-bpy42 wheels build test test-blender test-solver test-bpy42 demo bench-solver fuzz clean
 
-venv: $(VENV)/.stamp-bpy-$(BPY_VERSION)
+venv: $(VENV)/.stamp-bpy-$(BPY_VERSION) $(VENV)/.stamp-hypothesis
 
 $(VENV)/.stamp-bpy-$(BPY_VERSION):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet "bpy==$(BPY_VERSION)" $(REQUIREMENTS)
+	touch $@
+
+# venvs made before hypothesis joined REQUIREMENTS get it here
+$(VENV)/.stamp-hypothesis: $(VENV)/.stamp-bpy-$(BPY_VERSION)
+	$(PY) -m pip install --quiet hypothesis
 	touch $@
 
 venv-bpy42: $(VENV42)/.stamp-bpy-$(BPY42_VERSION)
@@ -53,6 +59,10 @@ test-bpy42: venv-bpy42 wheels
 
 demo: venv wheels
 	$(PY) tools/demo.py
+
+FUZZ_EXAMPLES ?= 300
+fuzz: venv
+	HYPOTHESIS_PROFILE=fuzz FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(PY) -m pytest tests/solver/test_fuzz.py
 
 bench-solver: venv
 	$(PY) tests/benchmarks/bench_solver.py

@@ -143,7 +143,8 @@ def _clean_scene(scene: Scene, rep: Reporter):
         rep.warn("export", f"reflectance >= 1 on {int((rho >= 1).any(1).sum())} triangles clamped to {MAX_REFLECTANCE}")
     if (rho < 0).any() or (emit < 0).any():
         rep.warn("export", "negative reflectance or emission set to 0")
-    rho = np.clip(rho, 0.0, MAX_REFLECTANCE)
+    # below 1e-9 a reflectance is black to any display, and 1/rho must not overflow in the solve
+    rho = np.where(rho < 1e-9, 0.0, np.minimum(rho, MAX_REFLECTANCE))
     emit = np.maximum(emit, 0.0)
     return v, tris, rho, emit, usable
 

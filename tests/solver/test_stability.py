@@ -509,3 +509,22 @@ def test_mismatched_array_shapes_are_a_clear_error():
     pts.triangles = pts.triangles[:-1]
     with pytest.raises(SceneError, match="bake points"):
         bake(s, pts, Settings(**QUICK))
+
+
+_TINY_RHO_REASON = ("measured: <E,Psi> vs <R,B> differ by 1.5e-6 at rho 1e-6 and 7e-5 at rho 1e-8 (1e-10 at "
+                    "1e-3, 7e-8 at 1e-5): the SPD system's diagonal A/rho grows as rho falls, the CG stops at a "
+                    "relative residual of 1e-11 (solver core)")
+
+
+@pytest.mark.parametrize("rho_lamp", [1e-3, 1e-5, pytest.param(1e-6, marks=pytest.mark.xfail(
+    strict=False, reason=_TINY_RHO_REASON)), pytest.param(1e-8, marks=pytest.mark.xfail(strict=False,
+                                                                                         reason=_TINY_RHO_REASON))])
+def test_adjoint_identity_with_a_nearly_black_surface(rho_lamp):
+    """A lamp of reflectance rho_lamp in the lit room, seen by a camera: <E, Psi> = <R, B> to 1e-6
+    (test_solve's bar). Below 1e-9 a reflectance is treated as black (1/rho would overflow)."""
+    b = lit_room(n=2)
+    b.rho[-1] = (rho_lamp,) * 3
+    s = b.scene(detectors=[camera((0.5, 0.1, 0.5), (0.5, 0.9, 0.4), res=(16, 16))])
+    r = bake(s, centroid_points(s), Settings(error_threshold=0.1))
+    assert r.report["importance"]
+    assert r.report["detector_response"]["relative_difference"] < 1e-6
