@@ -1,4 +1,5 @@
-"""Texture bake points: texel centres covered by a mesh's UV triangles, and margin filling.
+"""Texels of a mesh's UV layout: which triangle covers each texel centre, the samples a texel
+averages (Cycles' box filter), the ring just outside the islands, and margin filling.
 
 Pure numpy. Texel (x, y) has its centre at UV ((x + 0.5) / W, (y + 0.5) / H); a texel covered
 by several triangles belongs to the first (as Blender's bake rasteriser keeps the first hit).
@@ -74,3 +75,162 @@ def fill_margin(rgb: np.ndarray, filled: np.ndarray, margin: int):
         rgb[grow] = acc[grow] / cnt[grow][:, None]
         filled = filled | grow
     return rgb, filled
+
+
+def bary_gradients(uv_tris: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(T, 2, 3): d(barycentric)/d(texel x) and d/d(texel y) of each UV triangle (0 if degenerate)."""
+    pts = uv_tris * np.array([width, height], dtype=np.float64)
+    e1, e2 = pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+    inv = np.where(np.abs(det) > 1e-14, 1.0 / np.where(np.abs(det) > 1e-14, det, 1.0), 0.0)
+    d1 = np.stack([e2[:, 1], -e2[:, 0]], axis=1) * inv[:, None]  # (dl1/dx, dl1/dy)
+    d2 = np.stack([-e1[:, 1], e1[:, 0]], axis=1) * inv[:, None]
+    return np.stack([-(d1 + d2), d1, d2], axis=2)
+
+
+def mirror(u: np.ndarray, top: np.ndarray) -> np.ndarray:
+    """Cycles' bake_clamp_mirror_repeat: fold u back into [0, top] as a mirrored repeat."""
+    top = np.maximum(top, 1e-12)
+    q = u / top
+    f = np.floor(q)
+    r = q - f
+    return np.where(f.astype(np.int64) & 1, 1.0 - r, r) * top
+
+
+def offsets(samples: int) -> np.ndarray:
+    """(samples^2, 2) stratified sample offsets inside a texel, in texels from its centre."""
+    g = (np.arange(samples) + 0.5) / samples - 0.5
+    x, y = np.meshgrid(g, g, indexing="xy")
+    return np.stack([x.ravel(), y.ravel()], axis=1)
+
+
+def uv_neighbours(uv_tris: np.ndarray, tri_verts: np.ndarray) -> np.ndarray:
+    """(T, 3): the triangle across the edge opposite each corner where the UV layout is continuous
+    there (the same mesh edge with the same UVs on both sides), else -1."""
+    n = len(uv_tris)
+    out = np.full((n, 3), -1, dtype=np.int64)
+    if n == 0:
+        return out
+    q = np.round(uv_tris * 2.0 ** 24).astype(np.int64)
+    rows = []
+    for k in range(3):
+        a, b = (k + 1) % 3, (k + 2) % 3
+        ka = np.column_stack([tri_verts[:, a], q[:, a]])
+        kb = np.column_stack([tri_verts[:, b], q[:, b]])
+        swap = (ka[:, 0] > kb[:, 0]) | ((ka[:, 0] == kb[:, 0]) & (ka[:, 1] > kb[:, 1]))
+        lo = np.where(swap[:, None], kb, ka)
+        hi = np.where(swap[:, None], ka, kb)
+        rows.append(np.column_stack([lo, hi, np.arange(n), np.full(n, k)]))
+    e = np.concatenate(rows)
+    key = e[:, :6]
+    order = np.lexsort(key.T[::-1])
+    e, key = e[order], key[order]
+    start = np.flatnonzero(np.r_[True, np.any(key[1:] != key[:-1], axis=1)])
+    length = np.diff(np.r_[start, len(e)])
+    pair = start[length == 2]  # an edge of exactly two triangles (more: no single continuation)
+    (t1, k1), (t2, k2) = e[pair, 6:].T, e[pair + 1, 6:].T
+    out[t1, k1] = t2
+    out[t2, k2] = t1
+    return out
+
+
+def footprint(tri: np.ndarray, bary: np.ndarray, grad: np.ndarray, offs: np.ndarray, uv_tris=None, neighbours=None):
+    """Triangle (N, S) and barycentrics (N, S, 3) of the S samples of N texels: the texel's box
+    mapped through its triangle.
+
+    A sample that leaves the triangle continues into the neighbour across that edge where the
+    UV layout is continuous (uv_tris (T, 3, 2), neighbours from uv_neighbours); elsewhere, at
+    the border of a UV island, it is folded back into its own triangle as Cycles' bake does
+    (bake_clamp_mirror_repeat). tri (N,), bary (N, 3) at the texel centres; grad (T, 2, 3)
+    from bary_gradients (in texel units of the same image); offs (S, 2)."""
+    b = bary[:, None, :] + np.einsum("sk,nkc->nsc", offs, grad[tri])
+    t = np.repeat(tri[:, None], len(offs), axis=1)
+    out = t.copy()
+    outside = b.min(axis=2) < -1e-12
+    moved = np.zeros(outside.shape, dtype=bool)
+    if neighbours is not None and outside.any():
+        i, j = np.nonzero(outside)
+        k = np.argmin(b[i, j], axis=1)
+        nb = neighbours[t[i, j], k]
+        ok = nb >= 0
+        i, j, nb = i[ok], j[ok], nb[ok]
+        uv = np.einsum("nk,nkc->nc", b[i, j], uv_tris[t[i, j]])
+        b2 = _barycentric_2d(uv_tris[nb], uv)
+        inside = b2.min(axis=1) >= -1e-9
+        i, j, nb = i[inside], j[inside], nb[inside]
+        b[i, j] = np.clip(b2[inside], 0.0, 1.0)
+        out[i, j] = nb
+        moved[i, j] = True
+    u = mirror(b[..., 0], np.ones(b.shape[:2]))
+    v = mirror(b[..., 1], 1.0 - u)
+    folded = np.stack([u, v, np.clip(1.0 - u - v, 0.0, 1.0)], axis=2)
+    keep = ~outside | moved
+    return out, np.where(keep[..., None], b, folded)
+
+
+def _barycentric_2d(uv_tris: np.ndarray, p: np.ndarray) -> np.ndarray:
+    e1, e2 = uv_tris[:, 1] - uv_tris[:, 0], uv_tris[:, 2] - uv_tris[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+    det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+    w = p - uv_tris[:, 0]
+    l1 = (w[:, 0] * e2[:, 1] - e2[:, 0] * w[:, 1]) / det
+    l2 = (e1[:, 0] * w[:, 1] - w[:, 0] * e1[:, 1]) / det
+    return np.stack([1 - l1 - l2, l1, l2], axis=1)
+
+
+def ring(uv_tris: np.ndarray, tri: np.ndarray, pixel: np.ndarray, width: int, height: int):
+    """Empty texels next to covered ones, each with the nearest point of a neighbouring texel's
+    triangle: (tri (R,), bary (R, 3) on that triangle, pixel (R,)).
+
+    Baking these from the surface (rather than copying a neighbour) makes the texels on both
+    sides of a UV seam hold values of the same surface points, so bilinear filtering across
+    the seam matches on both sides."""
+    owner = np.full(width * height, -1, dtype=np.int64)
+    owner[pixel] = tri
+    grid = owner.reshape(height, width)
+    pad = np.pad(grid, 1, constant_values=-1)
+    empty = grid < 0
+    ys, xs = np.nonzero(empty)
+    cand_t, cand_p = [], []
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx == 0 and dy == 0:
+                continue
+            t = pad[1 + ys + dy, 1 + xs + dx]
+            ok = t >= 0
+            cand_t.append(t[ok])
+            cand_p.append((ys * width + xs)[ok])
+    if not cand_t or not sum(len(c) for c in cand_t):
+        return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64)
+    ct, cp = np.concatenate(cand_t), np.concatenate(cand_p)
+    pts = uv_tris[ct] * np.array([width, height], dtype=np.float64) - 0.5
+    c = np.stack([cp % width, cp // width], axis=1).astype(np.float64)
+    near = _nearest_on_triangle(pts, c)
+    dist = np.linalg.norm(np.einsum("nk,nkc->nc", near, pts) - c, axis=1)
+    # per empty texel, the candidate triangle whose nearest point is closest
+    order = np.lexsort((dist, cp))
+    cp, ct, near = cp[order], ct[order], near[order]
+    first = np.r_[True, cp[1:] != cp[:-1]]
+    return ct[first], near[first], cp[first]
+
+
+def _nearest_on_triangle(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(N, 3) barycentrics of the point of 2D triangles pts (N, 3, 2) nearest to c (N, 2)."""
+    best = np.zeros((len(c), 3))
+    best_d = np.full(len(c), np.inf)
+    b = _barycentric_2d(pts, c)
+    inside = b.min(axis=1) >= 0
+    best[inside] = b[inside]
+    best_d[inside] = 0.0
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        a, b = pts[:, i], pts[:, j]
+        ab = b - a
+        t = np.clip(((c - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-300), 0.0, 1.0)
+        d = np.linalg.norm(a + t[:, None] * ab - c, axis=1)
+        better = d < best_d
+        bb = np.zeros((len(c), 3))
+        bb[:, i] = 1 - t
+        bb[:, j] = t
+        best[better] = bb[better]
+        best_d[better] = d[better]
+    return best

@@ -1,0 +1,42 @@
+"""Lightmap UVs for the Cornell box of ``tests.scenes.cornell`` (pure numpy).
+
+Every wall is one grid, so its UVs are the grid's own parameters and fill the unit square.
+A block has five face grids of (n+1)^2 vertices each; face f goes to cell (f % 3, f // 3)
+of a 3 x 2 atlas, inset by ``PAD`` of the cell's side so islands never touch. The faces'
+vertices are not shared, so one UV per vertex is a valid per-corner layout.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+PAD = 3.0 / 256.0  # inset of each block face inside its atlas cell (UV units)
+
+
+def vertex_uvs(name: str, n_vertices: int, grid: int) -> np.ndarray:
+    """(V, 2) float64 UV of every vertex of Cornell object ``name`` built with ``grid`` quads a side."""
+    per_face = (grid + 1) ** 2
+    k = np.arange(n_vertices)
+    local = k % per_face
+    uv = np.stack([local % (grid + 1), local // (grid + 1)], axis=1) / float(grid)
+    if name in ("short_block", "tall_block"):
+        face = k // per_face
+        origin = np.stack([(face % 3) / 3.0, (face // 3) / 2.0], axis=1)
+        size = np.array([1.0 / 3.0, 1.0 / 2.0])
+        uv = origin + PAD + uv * (size - 2 * PAD)
+    return uv
+
+
+def apply(objects: dict, grid: int, name: str = "UVMap"):
+    """Add UV map ``name`` with these UVs to each bpy object in ``{cornell name: object}``."""
+    out = {}
+    for key, ob in objects.items():
+        if key == "camera" or ob.type != "MESH":
+            continue
+        me = ob.data
+        uv = vertex_uvs(key, len(me.vertices), grid)
+        corner_vert = np.empty(len(me.loops), dtype=np.int64)
+        me.loops.foreach_get("vertex_index", corner_vert)
+        layer = me.uv_layers.get(name) or me.uv_layers.new(name=name)
+        layer.data.foreach_set("uv", uv[corner_vert].astype(np.float32).ravel())
+        out[key] = uv[corner_vert]
+    return out
