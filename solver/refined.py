@@ -261,12 +261,17 @@ def _group_scores(h, parents, b_front, psi_front):
 
 
 class _Shading:
-    """Gathered values at named points (input triangle, vertex name), each point gathered once."""
+    """Gathered values at named points, each gathered once.
+
+    A point is a vertex name and the plane it is seen on (the input triangle's normal): corners
+    of coplanar faces at one vertex share one gather, so the colours are continuous across every
+    edge inside a flat region; faces of different orientation at a vertex (a crease) get their own.
+    """
 
     def __init__(self, result, kept_all, normal, on_event, cancel):
         self.result, self.kept_all, self.normal = result, kept_all, normal
         self.on_event, self.cancel = on_event, cancel
-        self.names = np.zeros((0, 5), dtype=np.int64)
+        self.names = np.zeros((0, 7), dtype=np.int64)
         self.combined = np.zeros((0, 3))
         self.lighting = np.zeros((0, 3))
 
@@ -274,7 +279,7 @@ class _Shading:
         """Point index of each (kept triangle roots (M,), names keys (M, 4), positions (M, 3))."""
         if len(roots) == 0:
             return np.zeros(0, dtype=np.int64)
-        names = np.column_stack([self.kept_all[roots], keys])
+        names = np.column_stack([keys, np.rint(self.normal[roots] * 1e6).astype(np.int64)])
         uniq, first, inv = np.unique(names, axis=0, return_index=True, return_inverse=True)
         hit = _find(self.names, uniq)
         miss = np.flatnonzero(hit < 0)

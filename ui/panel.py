@@ -24,6 +24,11 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
         col.prop(s, "attribute_name")
         if s.target == "VERTEX_COLORS":
             col.prop(s, "domain")
+            col.prop(s, "output_mesh")
+            if s.output_mesh == "REFINED":
+                col.prop(s, "face_budget")
+                col.prop(s, "use_inspection")
+                col.prop(s, "hide_original")
             col.prop(s, "use_preview_material")
         else:
             col.prop(s, "texture_size")
@@ -80,6 +85,9 @@ def draw_report(box, text):
     if isinstance(resp, (list, tuple)) and len(resp) == 2:
         row("Detector response", f"{resp[0]:.4g} / {resp[1]:.4g}")
     row("Baked", f"{r.get('objects', 0)} objects, {_count(r.get('points'))} points")
+    ref = r.get("refined")
+    if isinstance(ref, dict):
+        row("Refined", f"{_count(ref.get('faces'))} faces" + (" (budget reached)" if ref.get("budget_reached") else ""))
     for item in r.get("skipped", []) or []:
         col.label(text=f"Skipped: {item}", icon="FORWARD")
     for item in r.get("warnings", []) or []:

@@ -16,6 +16,23 @@ class RadiositySettings(bpy.types.PropertyGroup):
                ("TEXTURE", "Texture", "Write a float image per baked mesh through its UV map "
                 "(named <object>_<attribute>, packed into the .blend)")],
         default="VERTEX_COLORS")
+    output_mesh: EnumProperty(
+        name="Output Mesh",
+        items=[("ORIGINAL", "Original", "Write onto the baked meshes themselves"),
+               ("REFINED", "Refined", "Make a new object <name>_radiosity per baked mesh (collection "
+                "'Radiosity Bake') whose faces are the solved elements, with the baked colours, the "
+                "original materials, interpolated UVs and the original transform; the original is untouched")],
+        default="ORIGINAL")
+    face_budget: IntProperty(name="Face Budget", default=100_000, min=1,
+                             description="Most faces of all refined meshes together; the report says if "
+                                         "it was reached")
+    use_inspection: BoolProperty(
+        name="Inspection Attributes", default=False,
+        description="Write face attributes 'Radiosity Importance' (normalised), 'Radiosity Level' "
+                    "(subdivision depth) and 'Radiosity Error' (estimated error) on the refined meshes")
+    hide_original: BoolProperty(name="Hide Originals in Render", default=False,
+                                description="Hide the baked originals in renders once their refined "
+                                            "meshes exist (they still take part in later bakes)")
     quantity: EnumProperty(
         name="Quantity",
         items=[("COMBINED", "Combined",
