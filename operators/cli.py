@@ -3,6 +3,7 @@
 Exit status 0 on success; otherwise non-zero and one line on stderr saying why.
 """
 import argparse
+import math
 import sys
 
 import bpy
@@ -21,12 +22,6 @@ def parser():
     p.add_argument("--attribute", default=None, help="colour attribute name (default: the scene setting)")
     p.add_argument("--domain", choices=["point", "corner"], default=None)
     p.add_argument("--texture-size", type=int, default=None, metavar="PX", help="texture bakes: image size")
-    p.add_argument("--output-mesh", choices=["original", "refined"], default=None,
-                   help="write onto the meshes, or make refined <name>_radiosity objects")
-    p.add_argument("--face-budget", type=int, default=None, metavar="N", help="refined output: most faces")
-    p.add_argument("--inspect", action="store_true",
-                   help="refined output: write Radiosity Importance / Level / Error face attributes")
-    p.add_argument("--hide-original", action="store_true", help="refined output: hide the originals in renders")
     p.add_argument("--overwrite", action="store_true", help="replace a same-name attribute we did not create")
     p.add_argument("--report", default=None, metavar="FILE", help="write the run report as JSON")
     p.add_argument("--output", default=None, metavar="OUT.blend", help="save the baked scene here")
@@ -57,16 +52,20 @@ def apply_args(props, args):
         props.texture_size = args.texture_size
     if args.overwrite:
         props.overwrite = True
-    if args.output_mesh:
-        props.output_mesh = args.output_mesh.upper()
-    if args.face_budget is not None:
-        props.face_budget = args.face_budget
-    if args.inspect:
-        props.use_inspection = True
-    if args.hide_original:
-        props.hide_original = True
     if args.report is not None:
         props.report_path = args.report
+
+
+def invalid(args) -> str | None:
+    """One line saying which numeric option is out of range, or None."""
+    checks = [("--error", args.error, lambda x: 0 < x <= 1, "a number in (0, 1]"),
+              ("--time-limit", args.time_limit, lambda x: x >= 0, "seconds >= 0 (0 = no limit)"),
+              ("--max-elements", args.max_elements, lambda x: x >= 1, "a whole number >= 1"),
+              ("--texture-size", args.texture_size, lambda x: 8 <= x <= 8192, "pixels in [8, 8192]")]
+    for flag, value, ok, want in checks:
+        if value is not None and not (math.isfinite(value) and ok(value)):
+            return f"{flag} must be {want} (got {value})"
+    return None
 
 
 def handler(argv) -> int:
@@ -76,6 +75,10 @@ def handler(argv) -> int:
         args = parser().parse_args(list(argv))
     except SystemExit as e:  # argparse already printed the reason
         return int(e.code or 0) if e.code not in (None, 0) else 0
+    msg = invalid(args)
+    if msg:  # before any work: the panel's properties would silently clamp it
+        print(f"radiosity_bake: error: {msg}", file=sys.stderr, flush=True)
+        return 1
     context = bpy.context
     props = context.scene.radiosity
     apply_args(props, args)

@@ -80,6 +80,15 @@ def is_render_visible(obj, visible_collections) -> bool:
         not obj.users_collection
 
 
+def unwritable(obj) -> str | None:
+    """One-line error when the bake could not write to ``obj``'s mesh (linked from a library)."""
+    lib = obj.library or obj.data.library
+    if lib is None:
+        return None
+    return (f"object '{obj.name}' uses mesh '{obj.data.name}' linked from library '{lib.filepath}', which "
+            f"cannot be written; make it local or leave it out of the bake")
+
+
 def mesh_arrays(mesh):
     """World-independent arrays of an (evaluated) mesh via foreach_get."""
     nv, nl, npoly = len(mesh.vertices), len(mesh.loops), len(mesh.polygons)
@@ -264,6 +273,10 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) ->
                 continue
             m = np.array(inst.matrix_world, dtype=np.float64)
             world = co @ m[:3, :3].T + m[:3, 3]
+            bad = ~np.isfinite(world).all(axis=1)
+            if bad.any():  # the solver leaves their faces out; say which object they are on
+                warn(f"object '{obj.original.name}': {int(bad.sum())} vertices with NaN/inf coordinates; "
+                     f"the faces using them are left out")
             flip = np.linalg.det(m[:3, :3]) < 0
             tri_c, tri_face = fan(loop_start, loop_total, flip)
             tri_v = corner_vert[tri_c]

@@ -16,7 +16,7 @@ import traceback
 
 import numpy as np
 
-from . import detector, export, lights, writers
+from . import detector, export, lights, rollback, writers
 
 
 class BakeError(Exception):
@@ -45,8 +45,6 @@ class BakeJob:
         self.info = info
         self.events = queue.Queue()
         self.result = None
-        self.refined = None  # (meshes, info) from solver.refined when the output is REFINED
-        self.refined_triangles = None  # per target: its Scene.triangles indices (REFINED)
         self.error = None
         self.cancelled = False
         self.seconds = 0.0
@@ -75,9 +73,6 @@ class BakeJob:
             values = np.asarray(result.combined if self.info["quantity"] == "COMBINED" else result.lighting)
             if values.shape != (len(self.points.positions), 3) or not np.all(np.isfinite(values)):
                 raise BakeError(f"solver returned {values.shape} values with non-finite entries; nothing written")
-            if self.info.get("output_mesh") == "REFINED":
-                from . import refined
-                self.refined = refined.solve(self, result, on, self._token)
             self.result = result
         except Cancelled:
             self.cancelled = True
@@ -120,25 +115,7 @@ class BakeJob:
 
 
 def prepare(context, props) -> BakeJob:
-    """Export the scene and check everything that can be checked before solving; writes nothing.
-
-    Refined meshes this add-on made stay out of the bake; originals it hid from render stay in.
-    """
-    from . import refined
-
-    msg = refined.check(props)
-    if msg:
-        raise BakeError(msg)
-    with refined.transport_view(context.scene):
-        job = _prepare(context, props)
-    job.info["output_mesh"] = props.output_mesh
-    if props.output_mesh == "REFINED":
-        job.info["face_budget"] = int(props.face_budget)
-        job.refined_triangles = refined.triangle_ranges(job.targets, job.points.triangles)
-    return job
-
-
-def _prepare(context, props) -> BakeJob:
+    """Export the scene and check everything that can be checked before solving; writes nothing."""
     from .. import solver
 
     texture = props.target == "TEXTURE"
@@ -158,6 +135,9 @@ def _prepare(context, props) -> BakeJob:
     if not objs:
         raise BakeError("no render-visible mesh to bake")
     for o in objs:
+        msg = export.unwritable(o)  # linked library data: nothing can be written
+        if msg:
+            raise BakeError(msg)
         if texture:
             uv_map = props.uv_map.strip()
             if not o.data.uv_layers or (uv_map and o.data.uv_layers.get(uv_map) is None):
@@ -246,6 +226,7 @@ def summarize(job) -> dict:
     }
 
 
+@rollback.atomic  # a failed write puts back what it changed: nothing half-written
 def finish(context, props, job) -> dict:
     """Write the solved values (main thread). Raises BakeError, writing nothing, if the job did not succeed."""
     import bpy
@@ -256,16 +237,12 @@ def finish(context, props, job) -> dict:
         raise BakeError(job.error)
     values = np.asarray(job.result.combined if job.info["quantity"] == "COMBINED" else job.result.lighting)
     summary = summarize(job)
-    refined_output = job.info.get("output_mesh") == "REFINED"
-    if refined_output:  # new objects; the originals keep their data
-        from . import refined
-        refined.write(context, props, job, summary)
     report_path = bpy.path.abspath(props.report_path) if props.report_path else ""
     if report_path:
         with open(report_path, "w") as f:
             json.dump({"summary": summary, "export": job.info, "solver": job.result.report}, f, indent=1,
                       default=_json_default)
-    for t in [] if refined_output else job.targets:
+    for t in job.targets:
         obj = bpy.data.objects.get(t.object_name)
         if t.pixels is not None:
             writers.write_image(writers.image_name(t.object_name, job.info["attribute"]), t.size,

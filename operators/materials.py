@@ -94,7 +94,27 @@ def image_pixels(image) -> np.ndarray | None:
 
 
 def surface_of(mat, warn) -> Surface:
-    """The diffuse surface a Cycles bake sees for ``mat`` (None = no material)."""
+    """The diffuse surface a Cycles bake sees for ``mat`` (None = no material), its values checked."""
+    surf = _surface(mat, warn)
+    if mat is None:
+        return surf
+    for what, v in (("albedo", surf.albedo), ("emission", surf.emission)):
+        if not np.isfinite(v).all():
+            warn(f"material '{mat.name}': non-finite {what} set to 0")
+    surf.albedo = np.where(np.isfinite(surf.albedo), surf.albedo, 0.0)
+    surf.emission = np.where(np.isfinite(surf.emission), surf.emission, 0.0)
+    if (surf.emission < 0).any():
+        warn(f"material '{mat.name}': negative emission ({surf.emission.min():.3g}) set to 0")
+        surf.emission = np.maximum(surf.emission, 0.0)
+    if (surf.albedo < 0).any():
+        warn(f"material '{mat.name}': negative albedo ({surf.albedo.min():.3g}) set to 0")
+        surf.albedo = np.maximum(surf.albedo, 0.0)
+    if surf.albedo.max() >= 1:  # the solver clamps; say which material it was
+        warn(f"material '{mat.name}': albedo of 1 or more ({surf.albedo.max():.3g}) clamped to 0.999")
+    return surf
+
+
+def _surface(mat, warn) -> Surface:
     if mat is None:
         return Surface(np.array(DEFAULT_ALBEDO), np.zeros(3))
     if mat.node_tree is None or not _uses_nodes(mat):
