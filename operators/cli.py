@@ -22,6 +22,12 @@ def parser():
     p.add_argument("--attribute", default=None, help="colour attribute name (default: the scene setting)")
     p.add_argument("--domain", choices=["point", "corner"], default=None)
     p.add_argument("--texture-size", type=int, default=None, metavar="PX", help="texture bakes: image size")
+    p.add_argument("--output-mesh", choices=["original", "refined"], default=None,
+                   help="write onto the meshes, or make refined <name>_radiosity objects")
+    p.add_argument("--face-budget", type=int, default=None, metavar="N", help="refined output: most faces")
+    p.add_argument("--inspect", action="store_true",
+                   help="refined output: write Radiosity Importance / Level / Error face attributes")
+    p.add_argument("--hide-original", action="store_true", help="refined output: hide the originals in renders")
     p.add_argument("--overwrite", action="store_true", help="replace a same-name attribute we did not create")
     p.add_argument("--report", default=None, metavar="FILE", help="write the run report as JSON")
     p.add_argument("--output", default=None, metavar="OUT.blend", help="save the baked scene here")
@@ -52,6 +58,14 @@ def apply_args(props, args):
         props.texture_size = args.texture_size
     if args.overwrite:
         props.overwrite = True
+    if args.output_mesh:
+        props.output_mesh = args.output_mesh.upper()
+    if args.face_budget is not None:
+        props.face_budget = args.face_budget
+    if args.inspect:
+        props.use_inspection = True
+    if args.hide_original:
+        props.hide_original = True
     if args.report is not None:
         props.report_path = args.report
 

@@ -45,6 +45,8 @@ class BakeJob:
         self.info = info
         self.events = queue.Queue()
         self.result = None
+        self.refined = None  # (meshes, info) from solver.refined when the output is REFINED
+        self.refined_triangles = None  # per target: its Scene.triangles indices (REFINED)
         self.error = None
         self.cancelled = False
         self.seconds = 0.0
@@ -73,6 +75,9 @@ class BakeJob:
             values = np.asarray(result.combined if self.info["quantity"] == "COMBINED" else result.lighting)
             if values.shape != (len(self.points.positions), 3) or not np.all(np.isfinite(values)):
                 raise BakeError(f"solver returned {values.shape} values with non-finite entries; nothing written")
+            if self.info.get("output_mesh") == "REFINED":
+                from . import refined
+                self.refined = refined.solve(self, result, on, self._token)
             self.result = result
         except Cancelled:
             self.cancelled = True
@@ -115,7 +120,25 @@ class BakeJob:
 
 
 def prepare(context, props) -> BakeJob:
-    """Export the scene and check everything that can be checked before solving; writes nothing."""
+    """Export the scene and check everything that can be checked before solving; writes nothing.
+
+    Refined meshes this add-on made stay out of the bake; originals it hid from render stay in.
+    """
+    from . import refined
+
+    msg = refined.check(props)
+    if msg:
+        raise BakeError(msg)
+    with refined.transport_view(context.scene):
+        job = _prepare(context, props)
+    job.info["output_mesh"] = props.output_mesh
+    if props.output_mesh == "REFINED":
+        job.info["face_budget"] = int(props.face_budget)
+        job.refined_triangles = refined.triangle_ranges(job.targets, job.points.triangles)
+    return job
+
+
+def _prepare(context, props) -> BakeJob:
     from .. import solver
 
     texture = props.target == "TEXTURE"
@@ -237,12 +260,16 @@ def finish(context, props, job) -> dict:
         raise BakeError(job.error)
     values = np.asarray(job.result.combined if job.info["quantity"] == "COMBINED" else job.result.lighting)
     summary = summarize(job)
+    refined_output = job.info.get("output_mesh") == "REFINED"
+    if refined_output:  # new objects; the originals keep their data
+        from . import refined
+        refined.write(context, props, job, summary)
     report_path = bpy.path.abspath(props.report_path) if props.report_path else ""
     if report_path:
         with open(report_path, "w") as f:
             json.dump({"summary": summary, "export": job.info, "solver": job.result.report}, f, indent=1,
                       default=_json_default)
-    for t in job.targets:
+    for t in [] if refined_output else job.targets:
         obj = bpy.data.objects.get(t.object_name)
         if t.pixels is not None:
             writers.write_image(writers.image_name(t.object_name, job.info["attribute"]), t.size,
