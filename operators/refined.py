@@ -123,7 +123,6 @@ def write(context, props, job, summary):
         if orig is None or orig.type != "MESH":
             summary["warnings"].append(f"object '{target.object_name}' is gone; no refined mesh made")
             continue
-        _remove_outputs(orig.name)
         m = np.array(orig.matrix_world, dtype=np.float64)
         flip = np.linalg.det(m[:3, :3]) < 0
         src = orig.data
@@ -167,10 +166,7 @@ def write(context, props, job, summary):
                                                         else np.float32))
         me.update()
         obj = bpy.data.objects.new(orig.name + SUFFIX, me)
-        if obj.name != orig.name + SUFFIX:
-            summary["warnings"].append(f"an object '{orig.name}{SUFFIX}' exists that Radiosity Bake did not make; "
-                                       f"the refined mesh is '{obj.name}'")
-        obj[SOURCE_KEY] = orig.name
+        made.append((obj, orig))
         coll.objects.link(obj)
         obj.parent = orig.parent
         if orig.parent is not None:
@@ -184,8 +180,20 @@ def write(context, props, job, summary):
         elif orig.get(HIDDEN_KEY):
             orig.hide_render = False
             del orig[HIDDEN_KEY]
-        made.append(obj.name)
+    # the previous outputs go only once all new ones exist (a failed write leaves them in place)
+    for obj, orig in made:
+        _remove_outputs(orig.name)
+    for obj, orig in made:
+        obj[SOURCE_KEY] = orig.name
+        want = orig.name + SUFFIX
+        if obj.name != want:
+            obj.name = want
+            obj.data.name = want
+        if obj.name != want:
+            summary["warnings"].append(f"an object '{want}' exists that Radiosity Bake did not make; "
+                                       f"the refined mesh is '{obj.name}'")
     context.view_layer.update()
+    made = [obj.name for obj, _ in made]
     summary["refined"] = {**info, "objects": made}
     if info["budget_reached"]:
         summary["warnings"].append(f"face budget of {info['max_faces']:,} reached: the refined meshes are coarser "
