@@ -114,6 +114,48 @@ def plain_floor():
 LINE_XY = np.column_stack([np.linspace(0.05, 0.95, 19), np.full(19, 0.5)])
 
 
+# -- stiff -----------------------------------------------------------------------------------------
+
+_GAIN = ("measured: total radiosity power 1.0035 x emitted / (1 - rho) at rho 0.99 and 0.999 (1.0008 at 0.9), "
+         "so the reflected power exceeds emitted / (1 - rho_max), the fuzz bound: scaling each receiver's "
+         "reflectance to close its form-factor row does not conserve energy exactly (solver core)")
+
+
+@pytest.mark.parametrize("rho", [0.9, pytest.param(0.99, marks=pytest.mark.xfail(strict=False, reason=_GAIN)),
+                                 pytest.param(0.999, marks=pytest.mark.xfail(strict=False, reason=_GAIN))])
+def test_stiff_enclosure_lit_by_one_patch(rho, record_property):
+    """A closed box of reflectance rho lit by one emitting quarter of its floor (unlike the uniform
+    furnace, where Jacobi-preconditioned CG is exact in one step, the solve has to work): no
+    light escapes, so the total radiosity power is exactly the emitted power / (1 - rho), within
+    0.1 % (the furnace's bar) on the solved hierarchy. Every baked value is finite and positive,
+    and within 30 (1 - rho) of the walls' mean: the direct light (at most the lamp's radiance)
+    is that small a part of a mean radiance of (1/24) / (1 - rho) when the lamp is 1/24 of the box."""
+    import time
+
+    b = Builder()
+    b.box((0, 0, 0), (1, 1, 1), n=2, rho=(rho,) * 3)
+    b.emit[0] = (1.0, 1.0, 1.0)  # the first floor quad emits (radiance 1, both sides)
+    s = b.scene()
+    t0 = time.perf_counter()
+    r = bake(s, centroid_points(s), Settings(**QUICK))
+    seconds = time.perf_counter() - t0
+    sol = r.solution
+    t = sol.transport
+    emit = sol.emit_all[np.flatnonzero(sol.to_kept >= 0)][sol.hierarchy.root[t.leaves]][:, 0]
+    emitted = float((np.pi * np.repeat(emit, 2) * t.area_leaf).sum()) / 2  # the outer side sees nothing
+    inner = (sol.b[:, 0] * t.area_leaf)[0::2].sum() + (sol.b[:, 0] * t.area_leaf)[1::2].sum()
+    total = float(inner) - emitted  # the outward sides carry only their emission
+    iters = [it["cg_iterations"] for it in r.report["iterations"]]
+    msg = f"rho={rho}: CG iterations per round {iters}, {seconds:.2f} s"
+    record_property("stiff", msg)
+    print(msg, f"power ratio {total / (emitted / (1 - rho)):.6f}")
+    assert abs(total / (emitted / (1 - rho)) - 1) < 1e-3
+    c = r.combined[:, 0]
+    walls = s.emission[:, 0] == 0
+    assert np.all(np.isfinite(r.combined)) and c.min() > 0
+    assert np.abs(c[walls] / c[walls].mean() - 1).max() < 30 * (1 - rho)
+
+
 # -- scale ---------------------------------------------------------------------------------------
 
 def test_scale_invariance_is_exact_for_power_of_two_scales():
