@@ -21,7 +21,12 @@ def parser():
     p.add_argument("--selection", choices=["selected", "all"], default=None)
     p.add_argument("--attribute", default=None, help="colour attribute name (default: the scene setting)")
     p.add_argument("--domain", choices=["point", "corner"], default=None)
-    p.add_argument("--texture-size", type=int, default=None, metavar="PX", help="texture bakes: image size")
+    p.add_argument("--size", "--texture-size", dest="texture_size", type=int, default=None, metavar="PX",
+                   help="texture bakes: image size")
+    p.add_argument("--margin", type=int, default=None, metavar="PX", help="texture bakes: margin texels")
+    p.add_argument("--format", choices=["pack", "exr", "exr-half", "png"], default=None,
+                   help="texture bakes: keep packed, or also save OpenEXR (float / half) or PNG (view transform)")
+    p.add_argument("--outdir", default=None, metavar="DIR", help="texture bakes: folder for saved images")
     p.add_argument("--output-mesh", choices=["original", "refined"], default=None,
                    help="write onto the meshes, or make refined <name>_radiosity objects")
     p.add_argument("--face-budget", type=int, default=None, metavar="N", help="refined output: most faces")
@@ -56,6 +61,13 @@ def apply_args(props, args):
         props.domain = args.domain.upper()
     if args.texture_size is not None:
         props.texture_size = args.texture_size
+        props.texture_size_mode = "FIXED"
+    if args.margin is not None:
+        props.texture_margin = args.margin
+    if args.format:
+        props.texture_output = {"pack": "PACK", "exr": "EXR_FULL", "exr-half": "EXR_HALF", "png": "PNG"}[args.format]
+    if args.outdir is not None:
+        props.texture_folder = args.outdir
     if args.overwrite:
         props.overwrite = True
     if args.output_mesh:
@@ -75,7 +87,8 @@ def invalid(args) -> str | None:
     checks = [("--error", args.error, lambda x: 0 < x <= 1, "a number in (0, 1]"),
               ("--time-limit", args.time_limit, lambda x: x >= 0, "seconds >= 0 (0 = no limit)"),
               ("--max-elements", args.max_elements, lambda x: x >= 1, "a whole number >= 1"),
-              ("--texture-size", args.texture_size, lambda x: 8 <= x <= 8192, "pixels in [8, 8192]")]
+              ("--size/--texture-size", args.texture_size, lambda x: 8 <= x <= 8192, "pixels in [8, 8192]"),
+              ("--margin", args.margin, lambda x: 0 <= x <= 64, "texels in [0, 64]")]
     for flag, value, ok, want in checks:
         if value is not None and not (math.isfinite(value) and ok(value)):
             return f"{flag} must be {want} (got {value})"

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import materials, texels
+from . import materials
+from . import texture as texmod
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "CURVES", "SURFACE", "META", "FONT"}
 
@@ -28,8 +29,9 @@ class BakeTarget:
     stop: int
     corner_vertex: np.ndarray  # (L,) int: vertex of each corner, to average the POINT domain
     num_vertices: int
-    pixels: np.ndarray | None = None  # texture bakes: (N,) flat texel index of each bake point
+    pixels: np.ndarray | None = None  # texture bakes: (N,) the covered texels of its image (texture.plan)
     size: tuple | None = None  # texture bakes: (width, height)
+    texels: object = None  # texture bakes: texture.MeshTexels
 
 
 @dataclass
@@ -142,10 +144,21 @@ def corner_normals(mesh, matrix3):
     return w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
 
 
-def _uv_corners(mesh, uv_map):
+def _uv_layer(mesh, uv_map):
+    """The named UV map, else the render UV map, else the active one (or None)."""
     layer = mesh.uv_layers.get(uv_map) if uv_map else None
     if layer is None:
         layer = next((l for l in mesh.uv_layers if l.active_render), None) or mesh.uv_layers.active
+    return layer
+
+
+def _uv_name(mesh, uv_map):
+    layer = _uv_layer(mesh, uv_map)
+    return layer.name if layer is not None else ""
+
+
+def _uv_corners(mesh, uv_map):
+    layer = _uv_layer(mesh, uv_map)
     if layer is None:
         return None
     uv = np.empty(len(mesh.loops) * 2, dtype=np.float32)
@@ -207,27 +220,22 @@ def corner_points(mesh, world, matrix3, loop_start, loop_total, corner_vert, tri
     return world[corner_vert], n, corner_tri
 
 
-def texel_points(mesh, uv, world, tri_c, tri_v, tri_face, cross, tri_area, matrix3, size):
-    """Bake points at the texel centres the mesh's UV triangles cover: (positions, normals, triangle, pixel)."""
-    t, bary, pix = texels.rasterize(uv[tri_c], *size)
-    pos = np.einsum("nk,nkd->nd", bary, world[tri_v[t]])
-    n = cross[t] / np.maximum(2.0 * tri_area[t], 1e-300)[:, None]
+def mesh_texels(mesh, uv, world, tri_c, tri_v, cross, tri_area, tri_face, matrix3, first_triangle, uv_name):
+    """The mesh's lightmap geometry (texture.MeshTexels): UV and world triangles, shading normals."""
     smooth = np.zeros(len(mesh.polygons), dtype=bool)
     mesh.polygons.foreach_get("use_smooth", smooth)
-    if smooth.any():
-        cn = corner_normals(mesh, matrix3)
-        sm = smooth[tri_face[t]]
-        ns = np.einsum("nk,nkd->nd", bary[sm], cn[tri_c[t[sm]]])
-        n[sm] = ns / np.maximum(np.linalg.norm(ns, axis=1, keepdims=True), 1e-300)
-    return pos, n, t, pix
+    cn = corner_normals(mesh, matrix3) if smooth.any() else None
+    return texmod.mesh_texels(uv, world, tri_c, tri_v, cross, tri_area, smooth[tri_face], cn, first_triangle,
+                               uv_name)
 
 
 def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) -> Exported:
     """All render-visible geometry of the evaluated depsgraph; bake points for ``bake_objects``.
 
     bake_objects: original mesh objects to bake (their corners become bake points).
-    texture: None for colour attributes, else (width, height, uv_map or None): bake points
-    at the texel centres of each object's UV layout instead.
+    texture: None for colour attributes, else {"uv_map": name or None, "uvs": {object name: (L, 2)}}:
+    no bake points for those objects but their lightmap geometry (BakeTarget.texels), through
+    the given UVs (e.g. a fresh RadiosityUV unwrap) or the UV map.
     """
     warn = _Warn()
     visible = render_visible_collections(scene, view_layer)
@@ -304,14 +312,21 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) ->
                                                    tri_face, cross, tri_area)
                         tpix, size = None, None
                     else:
-                        uv = _uv_corners(mesh, texture[2])
+                        mt = None
+                        uv = texture["uvs"].get(orig.name)
+                        uv_name = texmod.UV_NAME
+                        if uv is None:
+                            uv = _uv_corners(mesh, texture["uv_map"])
+                            uv_name = _uv_name(mesh, texture["uv_map"])
                         if uv is None:
                             warn(f"object '{orig.name}' has no UV map; not baked")
-                            tp = None
                         else:
-                            tp, tn, tt, tpix = texel_points(mesh, uv, world, tri_c, tri_v, tri_face, cross,
-                                                            tri_area, m[:3, :3], texture[:2])
-                            size = tuple(texture[:2])
+                            mt = mesh_texels(mesh, uv, world, tri_c, tri_v, cross, tri_area, tri_face, m[:3, :3],
+                                             ntri, uv_name)
+                        tp = None
+                        if mt is not None:
+                            targets.append(BakeTarget(orig.name, orig.data.name, npoint, npoint,
+                                                      corner_vert.copy(), len(mesh.vertices), texels=mt))
                     if tp is not None:
                         pos.append(tp)
                         nrm.append(tn)

@@ -9,6 +9,7 @@ A failed or cancelled job writes nothing, so the scene stays exactly as it was.
 from __future__ import annotations
 
 import json
+import os
 import queue
 import threading
 import time
@@ -46,6 +47,8 @@ class BakeJob:
         self.events = queue.Queue()
         self.result = None
         self.refined = None  # (meshes, info) from solver.refined when the output is REFINED
+        self.texture = None  # texture.TexturePlan for texture bakes (images filled by run())
+        self.uv_created = {}  # texture bakes: {object name: (L, 2)} RadiosityUV unwraps to add on success
         self.refined_triangles = None  # per target: its Scene.triangles indices (REFINED)
         self.error = None
         self.cancelled = False
@@ -78,6 +81,8 @@ class BakeJob:
             if self.info.get("output_mesh") == "REFINED":
                 from . import refined
                 self.refined = refined.solve(self, result, on, self._token)
+            if self.texture is not None:
+                self.texture.evaluate(result, on, self._token)
             self.result = result
         except Cancelled:
             self.cancelled = True
@@ -155,6 +160,7 @@ def _prepare(context, props) -> BakeJob:
             warnings.append(msg)
 
     objs = bake_objects(context, props)
+    uv_created = {}
     if not objs:
         raise BakeError("no render-visible mesh to bake")
     for o in objs:
@@ -162,11 +168,7 @@ def _prepare(context, props) -> BakeJob:
         if msg:
             raise BakeError(msg)
         if texture:
-            uv_map = props.uv_map.strip()
-            if not o.data.uv_layers or (uv_map and o.data.uv_layers.get(uv_map) is None):
-                raise BakeError(f"object '{o.name}' has no UV map {uv_map!r}" if uv_map else
-                                f"object '{o.name}' has no UV map; add one or bake to a Color Attribute")
-            msg = writers.image_conflict(writers.image_name(o.name, name), props.overwrite)
+            msg = texture_checks(context, props, o, uv_created)
         else:
             msg = writers.conflict(o.data, name, props.overwrite)
         if msg:
@@ -181,7 +183,7 @@ def _prepare(context, props) -> BakeJob:
             use_importance = False
 
     depsgraph = context.evaluated_depsgraph_get()
-    tex = (props.texture_size, props.texture_size, props.uv_map.strip() or None) if texture else None
+    tex = {"uv_map": props.uv_map.strip() or None, "uvs": uv_created} if texture else None
     ex = export.export_geometry(depsgraph, context.scene, context.view_layer, objs, texture=tex)
     for w in ex.warnings:
         warn(w)
@@ -208,7 +210,38 @@ def _prepare(context, props) -> BakeJob:
         "triangles": int(len(ex.triangles)), "lights": len(light_list), "cameras": len(cameras),
         "use_importance": use_importance,
     }
-    return BakeJob(scene, points, settings, ex, warnings, info)
+    plan = None
+    if texture:
+        from . import texture as texmod
+        plan = texmod.plan(context, props, ex.targets)
+        points = plan.first_points
+        info["points"] = int(len(points.positions))
+        info["images"] = [im.name for im in plan.images]
+    job = BakeJob(scene, points, settings, ex, warnings, info)
+    job.texture, job.uv_created = plan, uv_created
+    return job
+
+
+def texture_checks(context, props, obj, uv_created) -> str | None:
+    """A texture bake's checks on one object (UV map, image and file names); an unwrap into
+    ``uv_created`` when the object has no UV map and the settings ask for one."""
+    import bpy
+
+    from . import texture as texmod
+
+    uv_map = props.uv_map.strip()
+    if texmod.needs_uv(obj, uv_map):
+        if props.texture_unwrap == "NONE":
+            return (f"object '{obj.name}' has no UV map {uv_map!r}" if uv_map else
+                    f"object '{obj.name}' has no UV map; add one, choose Create UV Map, or bake to a Color Attribute")
+        uv_created[obj.name] = texmod.unwrap(context, obj, props.texture_unwrap)
+    img_name = texmod.image_names(props, [obj.name])[obj.name]
+    msg = writers.image_conflict(img_name, props.overwrite)
+    if msg or props.texture_output == "PACK":
+        return msg
+    folder = bpy.path.abspath(props.texture_folder)
+    return writers.file_conflict(os.path.join(folder, img_name + writers.EXTENSIONS[props.texture_output]),
+                                 props.overwrite)
 
 
 def _find(report, *names):
@@ -271,15 +304,17 @@ def finish(context, props, job) -> dict:
                       default=_json_default)
     for t in [] if refined_output else job.targets:
         obj = bpy.data.objects.get(t.object_name)
-        if t.pixels is not None:
-            writers.write_image(writers.image_name(t.object_name, job.info["attribute"]), t.size,
-                                values[t.start:t.stop], t.pixels, job.info["texture_margin"])
-            continue
+        if t.texels is not None:
+            continue  # texture targets: written below, one image per object or one atlas
         if obj is None or obj.type != "MESH" or len(obj.data.loops) != t.stop - t.start:
             summary["warnings"].append(f"object '{t.object_name}' changed during the bake; not written")
             continue
         vals = writers.to_domain(values[t.start:t.stop], t.corner_vertex, t.num_vertices, job.info["domain"])
         writers.write_color_attribute(obj.data, job.info["attribute"], job.info["domain"], vals)
+    if job.texture is not None:
+        from . import texture as texmod
+        summary["files"] = texmod.write(context, props, job.texture, job.uv_created)
+        summary["texture"] = job.texture.stats
     if props.use_preview_material and not texture_target(job):
         from . import preview
         preview.set_preview(context.view_layer, True, job.info["attribute"])

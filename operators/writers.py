@@ -63,6 +63,8 @@ def write_color_attribute(mesh, name: str, domain: str, values: np.ndarray):
 
 
 IMAGE_OWNER_KEY = "radiosity_bake_image"
+IMAGE_UV_KEY = "radiosity_bake_uv"  # JSON {object name: UV map} the image was baked through
+FILES_KEY = "radiosity_bake_files"  # JSON list of the files written from the image
 
 
 def image_name(object_name: str, attribute: str) -> str:
@@ -79,15 +81,12 @@ def image_conflict(name: str, overwrite: bool) -> str | None:
             f"choose another attribute name or enable Overwrite")
 
 
-def write_image(name: str, size, values: np.ndarray, pixels: np.ndarray, margin: int):
-    """Create or replace float image ``name`` (scene linear) with (N, 3) values at flat texel indices.
+def write_image(name: str, size, rgba: np.ndarray, uv_names=None):
+    """Create or replace float image ``name`` (scene linear) with rgba (H, W, 4) and pack it.
 
-    Texels no UV triangle covers stay transparent black, except ``margin`` rings around the
-    baked ones. The image is packed, so it is saved with the .blend file.
-    """
+    Alpha is 1 on baked and margin texels, 0 elsewhere. A same-name image is replaced only
+    when it is ours or the caller checked Overwrite (image_conflict)."""
     import bpy
-
-    from . import texels
 
     w, h = size
     img = bpy.data.images.get(name)
@@ -96,17 +95,75 @@ def write_image(name: str, size, values: np.ndarray, pixels: np.ndarray, margin:
         img = None
     if img is None:
         img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
+    elif img.source != "GENERATED" or img.packed_file is not None:
+        img.source = "GENERATED"  # drop a previous file / packed copy before new pixels go in
+        img.generated_width, img.generated_height, img.use_generated_float = w, h, True
     img[IMAGE_OWNER_KEY] = True
-    rgb = np.zeros((h * w, 3))
-    filled = np.zeros(h * w, dtype=bool)
-    rgb[pixels] = values
-    filled[pixels] = True
-    rgb, filled = texels.fill_margin(rgb.reshape(h, w, 3), filled.reshape(h, w), margin)
-    rgba = np.zeros((h, w, 4), dtype=np.float32)
-    rgba[..., :3] = rgb
-    rgba[..., 3] = filled
-    img.pixels.foreach_set(rgba.ravel())
+    img[IMAGE_UV_KEY] = json.dumps(uv_names or {})
+    img.pixels.foreach_set(np.ascontiguousarray(rgba, dtype=np.float32).ravel())
     img.file_format = "OPEN_EXR"
     img.pack()
     img.update()
     return img
+
+
+EXTENSIONS = {"EXR_HALF": ".exr", "EXR_FULL": ".exr", "PNG": ".png"}
+
+
+def file_conflict(path: str, overwrite: bool) -> str | None:
+    """One-line error when ``path`` exists and no image of ours wrote it."""
+    import os
+
+    import bpy
+
+    if overwrite or not os.path.exists(path):
+        return None
+    for img in bpy.data.images:
+        if img.get(IMAGE_OWNER_KEY):
+            try:
+                if os.path.abspath(path) in json.loads(img.get(FILES_KEY, "[]")):
+                    return None
+            except (TypeError, ValueError):
+                pass
+    return f"file '{path}' exists and Radiosity Bake did not write it; choose another folder or enable Overwrite"
+
+
+def save_image(scene, img, folder: str, fmt: str, overwrite: bool) -> str:
+    """Save ``img`` as ``<folder>/<image name>.exr|.png``; returns the path.
+
+    EXR: the float values as they are (half or full float). PNG: 8 bits with the scene's view
+    transform, look, exposure and gamma applied, as a render is saved (so HDR values are tone
+    mapped, not wrapped). The image stays packed in the .blend either way."""
+    import os
+
+    path = os.path.abspath(os.path.join(folder, img.name + EXTENSIONS[fmt]))
+    msg = file_conflict(path, overwrite)
+    if msg:
+        raise FileExistsError(msg)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    settings = scene.render.image_settings
+    keep = (settings.file_format, settings.color_mode, settings.color_depth)
+    exr_codec = settings.exr_codec
+    try:
+        if fmt == "PNG":
+            settings.file_format = "PNG"
+            settings.color_mode = "RGBA"
+            settings.color_depth = "8"
+        else:
+            settings.file_format = "OPEN_EXR"
+            settings.color_mode = "RGBA"
+            settings.color_depth = "16" if fmt == "EXR_HALF" else "32"
+            settings.exr_codec = "ZIP"
+        img.save_render(path, scene=scene)
+    finally:
+        settings.file_format = keep[0]
+        for attr, value in (("color_mode", keep[1]), ("color_depth", keep[2]), ("exr_codec", exr_codec)):
+            try:
+                setattr(settings, attr, value)
+            except TypeError:  # not offered by the restored format
+                pass
+    files = json.loads(img.get(FILES_KEY, "[]"))
+    if path not in files:
+        files.append(path)
+    img[FILES_KEY] = json.dumps(files)
+    return path

@@ -31,9 +31,17 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
                 col.prop(s, "hide_original")
             col.prop(s, "use_preview_material")
         else:
-            col.prop(s, "texture_size")
+            col.prop(s, "texture_size_mode")
+            col.prop(s, "texture_size" if s.texture_size_mode == "FIXED" else "texel_density")
             col.prop(s, "texture_margin")
+            col.prop(s, "texture_samples")
             col.prop(s, "uv_map")
+            col.prop(s, "texture_unwrap")
+            col.prop(s, "use_texture_atlas")
+            col.prop(s, "texture_output")
+            if s.texture_output != "PACK":
+                col.prop(s, "texture_folder")
+            col.prop(s, "use_preview_material")
         col.prop(s, "overwrite")
 
         col = layout.column(heading="Camera")

@@ -5,6 +5,10 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, P
 
 
 def _preview_changed(self, context):
+    if self.target == "TEXTURE":
+        from ..operators import texture
+        texture.set_preview(context, texture.baked_images(context, self), self.use_preview_material)
+        return
     from ..operators import preview
     preview.set_preview(context.view_layer, self.use_preview_material, self.attribute_name)
 
@@ -74,10 +78,45 @@ class RadiositySettings(bpy.types.PropertyGroup):
         items=[("POINT", "Vertex", "One colour per vertex: the mean of its face corners (as Cycles)"),
                ("CORNER", "Face Corner", "One colour per face corner")],
         default="POINT")
+    texture_size_mode: EnumProperty(
+        name="Size From",
+        items=[("FIXED", "Size", "Every image Size x Size texels (an object's custom property "
+                "radiosity_texture_size overrides it)"),
+               ("DENSITY", "Texel Density", "Size from the object's surface area and its UV layout's coverage")],
+        default="FIXED")
     texture_size: IntProperty(name="Size", default=256, min=8, max=8192, subtype="PIXEL",
                               description="Width and height of the baked images")
-    texture_margin: IntProperty(name="Margin", default=4, min=0, max=64, subtype="PIXEL",
-                                description="Texels filled around the UV islands, against seams")
+    texel_density: FloatProperty(name="Texels per Metre", default=256.0, min=1.0, max=65536.0,
+                                 description="Texture size from the texel density: texels per metre of surface")
+    texture_margin: IntProperty(name="Margin", default=16, min=0, max=64, subtype="PIXEL",
+                                description="Texels filled around the UV islands, against dark seams "
+                                            "under filtering and mip-mapping")
+    texture_samples: IntProperty(name="Samples", default=3, min=1, max=8,
+                                 description="Samples per texel along each axis (box filter over the texel)")
+    texture_node_spacing: FloatProperty(name="Node Spacing", default=8.0, min=0.5, max=64.0,
+                                        description="Texels between the first gathered points; they are "
+                                                    "refined where the lighting bends or shadows cross")
+    texture_tolerance: FloatProperty(name="Interpolation Tolerance", default=0.03, min=0.001, max=0.5,
+                                     description="Relative deviation from linear between gathered points "
+                                                 "that refines them")
+    texture_unwrap: EnumProperty(
+        name="Create UV Map",
+        items=[("NONE", "None", "Objects without a UV map are an error"),
+               ("SMART", "Smart UV Project", "Objects without one get a UV map RadiosityUV (Smart UV Project)"),
+               ("LIGHTMAP", "Lightmap Pack", "Objects without one get a UV map RadiosityUV (Lightmap Pack)")],
+        default="NONE")
+    use_texture_atlas: BoolProperty(
+        name="One Atlas", default=False,
+        description="All baked objects into one image <attribute>_atlas (their UV layouts must not overlap)")
+    texture_output: EnumProperty(
+        name="Save",
+        items=[("PACK", "Packed", "Keep the images in the .blend file"),
+               ("EXR_HALF", "OpenEXR Half", "Also save <image>.exr (16-bit float) to the folder"),
+               ("EXR_FULL", "OpenEXR Float", "Also save <image>.exr (32-bit float) to the folder"),
+               ("PNG", "PNG", "Also save <image>.png (8-bit, the scene's view transform applied)")],
+        default="PACK")
+    texture_folder: StringProperty(name="Folder", default="//radiosity", subtype="DIR_PATH",
+                                   description="Where saved images go")
     uv_map: StringProperty(name="UV Map", default="",
                            description="UV map to bake through; empty: the mesh's render UV map")
     overwrite: BoolProperty(name="Overwrite", default=False,
