@@ -66,13 +66,15 @@ class Solution:
     def evaluate(self, points: BakePoints, on_event=None, cancel=None):
         rep = Reporter(on_event, cancel)
         report = RunReport(self.settings)
+        points, broken = _clean_points(points, self.v, rep)
         caster = RayCaster(self.v, self.tris_all[self.to_kept >= 0], self.settings.threads)
         try:
             rng = np.random.default_rng(self.settings.seed + 1)
-            return _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all,
-                                self.hierarchy, self.transport, self.b, self.psi, self.direct,
-                                self.use_importance, self.lights, self.environment, caster, rng,
-                                self.channels, rep, report)
+            res = _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all,
+                               self.hierarchy, self.transport, self.b, self.psi, self.direct,
+                               self.use_importance, self.lights, self.environment, caster, rng,
+                               self.channels, rep, report)
+            return tuple(np.where(broken[:, None], 0.0, x) for x in res)
         finally:
             caster.close()
 

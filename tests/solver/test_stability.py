@@ -493,6 +493,19 @@ def test_nan_and_inf_vertices_are_excluded_with_a_warning():
     np.testing.assert_allclose(r.combined[:n], ref, rtol=0.03)
 
 
+def test_broken_points_gathered_after_the_bake_are_zero_not_nan():
+    """BakeResult.evaluate (texels, refined-mesh vertices) treats NaN/inf points as bake() does."""
+    s = lit_room().scene()
+    r = bake(s, centroid_points(s), Settings(**QUICK))
+    pts = BakePoints(np.array([[0.5, 0.5, 0.0], [np.nan, 0.5, 0.0], [0.5, 0.5, 0.0]]),
+                     np.array([[0, 0, 1.0], [0, 0, 1.0], [np.inf, 0, 1.0]]), np.array([0, 0, 0]))
+    events = []
+    comb, lit = r.evaluate(pts, on_event=events.append)
+    assert np.all(np.isfinite(comb)) and np.all(np.isfinite(lit))
+    assert lit[0, 0] > 0 and np.all(lit[1:] == 0)
+    assert any(e.kind == "WARN" and "NaN/inf" in e.message for e in events)
+
+
 def test_nan_inf_negative_emission_and_reflectance_are_defaulted_with_a_warning():
     s = lit_room().scene()
     s.reflectance[0] = [np.nan, 0.5, 0.5]
