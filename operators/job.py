@@ -318,6 +318,8 @@ def finish(context, props, job) -> dict:
     if props.use_preview_material and not texture_target(job):
         from . import preview
         preview.set_preview(context.view_layer, True, job.info["attribute"])
+    if refined_output:
+        refined.replace_previous(job)
     props.last_report = json.dumps(summary, default=_json_default)
     return summary
 

@@ -107,8 +107,21 @@ def _fan(me, flip):
     return fan(loop_start, loop_total, flip)
 
 
+def replace_previous(job):
+    """Last step of a successful write: remove the refined objects of earlier bakes, and tag and
+    name the new ones (until then a failed write can roll back to the earlier ones)."""
+    for obj, orig in job.refined_made:
+        _remove_outputs(orig.name)
+    for obj, orig in job.refined_made:
+        obj[SOURCE_KEY] = orig.name
+        want = orig.name + SUFFIX
+        if obj.name != want:
+            obj.name = want
+            obj.data.name = want
+
+
 def write(context, props, job, summary):
-    """Main thread: replace our refined objects of the baked originals by new ones."""
+    """Main thread: new refined objects for the baked originals (replace_previous() finishes)."""
     import bpy
 
     from . import writers
@@ -180,21 +193,19 @@ def write(context, props, job, summary):
         elif orig.get(HIDDEN_KEY):
             orig.hide_render = False
             del orig[HIDDEN_KEY]
-    # the previous outputs go only once all new ones exist (a failed write leaves them in place)
+    names = []
     for obj, orig in made:
-        _remove_outputs(orig.name)
-    for obj, orig in made:
-        obj[SOURCE_KEY] = orig.name
         want = orig.name + SUFFIX
-        if obj.name != want:
-            obj.name = want
-            obj.data.name = want
-        if obj.name != want:
+        other = bpy.data.objects.get(want)
+        if other is not None and other != obj and not is_output(other):
             summary["warnings"].append(f"an object '{want}' exists that Radiosity Bake did not make; "
                                        f"the refined mesh is '{obj.name}'")
+            names.append(obj.name)
+        else:
+            names.append(want)  # the name it gets once the previous output is gone
     context.view_layer.update()
-    made = [obj.name for obj, _ in made]
-    summary["refined"] = {**info, "objects": made}
+    job.refined_made = made
+    summary["refined"] = {**info, "objects": names}
     if info["budget_reached"]:
         summary["warnings"].append(f"face budget of {info['max_faces']:,} reached: the refined meshes are coarser "
                                    f"than the error target asks")
