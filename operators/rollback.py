@@ -32,9 +32,14 @@ def _read_attribute(attr):
 
 
 class _Mesh:
+    """A target mesh: its attribute ``name`` (None for texture bakes), which attributes and UV maps
+    it has, its active and render colours, its ownership property."""
+
     def __init__(self, mesh, name, owner_key):
         self.mesh, self.name, self.owner_key = mesh, name, owner_key
-        attr = mesh.attributes.get(name)
+        self.names = {a.name for a in mesh.attributes}
+        self.uv_maps = {u.name for u in mesh.uv_layers}
+        attr = mesh.attributes.get(name) if name else None
         self.attr = None if attr is None else (attr.data_type, attr.domain, _read_attribute(attr))
         colors = mesh.color_attributes
         self.active = colors.active_color_name
@@ -44,7 +49,11 @@ class _Mesh:
 
     def restore(self):
         me = self.mesh
-        now = me.attributes.get(self.name)
+        for uv in [u.name for u in me.uv_layers if u.name not in self.uv_maps]:  # e.g. an unwrap made for the bake
+            me.uv_layers.remove(me.uv_layers[uv])
+        for extra in [a.name for a in me.attributes if a.name not in self.names and not a.name.startswith(".")]:
+            me.attributes.remove(me.attributes[extra])
+        now = me.attributes.get(self.name) if self.name else None
         if now is not None:
             me.attributes.remove(now)
         if self.attr is not None:
@@ -109,13 +118,14 @@ class Snapshot:
             if obj is None:
                 continue
             self.hidden.append((obj, obj.hide_render))
-            if t.pixels is not None:
+            texture = t.pixels is not None
+            if texture:
                 img = bpy.data.images.get(writers.image_name(t.object_name, name))
                 if img is not None:
                     self.images.append(_Image(img))
-            elif obj.type == "MESH" and obj.data.name_full not in seen:
+            if obj.type == "MESH" and obj.data.name_full not in seen:
                 seen.add(obj.data.name_full)
-                self.meshes.append(_Mesh(obj.data, name, writers.OWNER_KEY))
+                self.meshes.append(_Mesh(obj.data, None if texture else name, writers.OWNER_KEY))
         self.view_layer = context.view_layer
         self.override = context.view_layer.material_override
 

@@ -1,16 +1,18 @@
 """Never lose data, and fail clearly on bad input (issue 6), through the installed add-on.
 
-"Unchanged" is checked on saved .blend files where nothing was allocated: the scene is saved
-before the bake and again after it was cancelled (or its image writes failed), and the two
-files must be the same byte for byte (Blender writes the same bytes for the same data; the
-control test below checks that). Where undo or a rolled-back attribute write frees and
-reallocates data, the saved bytes hold new memory addresses, so the data-blocks are compared
-instead: every ID's settings, every mesh attribute's values (topology included), the active and
-render colour attributes, custom properties, every image's pixels.
+"Unchanged" is checked on saved .blend files: the scene is saved before the bake and again after
+it was cancelled (or its image writes failed), and the two files must hold the same blocks with
+the same bytes, except where both hold a memory address (Blender writes them, and they move now
+and then even when nothing changed; most saves are identical to the byte). Where undo or a
+rolled-back attribute write frees and reallocates data, Blender also leaves empty containers
+behind, so the data-blocks are compared instead: every ID's settings, every mesh attribute's
+values (topology included), the active and render colour attributes, custom properties, every
+image's pixels.
 """
 import hashlib
 import json
 import math
+import struct
 
 import bpy
 import numpy as np
@@ -24,6 +26,57 @@ STAGES = ["export", "detector", "direct", "link", "solve", "refine", "gather"]
 def save(path):
     bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True, compress=False)
     return path.read_bytes()
+
+
+def _blocks(data: bytes):
+    """(code, sdna, count, old address, body) of every block of a .blend file."""
+    big = data[7:9] == b"17"  # Blender 5.0 header BLENDER17-01v0500: 32-byte block headers
+    i, out = (17 if big else 12), []
+    while i < len(data):
+        code = data[i:i + 4]
+        if big:
+            sdna, = struct.unpack_from("<i", data, i + 4)
+            old, length, nr = struct.unpack_from("<QqQ", data, i + 8)
+            hs = 32
+        else:
+            length, old, sdna, nr = struct.unpack_from("<iQii", data, i + 4)
+            hs = 24
+        out.append((code, sdna, nr, old, data[i + hs:i + hs + length]))
+        if code == b"ENDB":
+            break
+        i += hs + length
+    return out
+
+
+def _pointer_like(words, blocks):
+    """Which 8-byte words look like an address of this file's memory (high 28 bits of a block's address)."""
+    tops = {old >> 36 for _, _, _, old, _ in blocks if old}
+    return np.isin(words >> np.uint64(36), np.array(sorted(tops), dtype=np.uint64)) & (words != 0)
+
+
+def same_blend(a: bytes, b: bytes):
+    """None if the two files hold the same data, else where they first differ.
+
+    Byte-identical files are the same. Otherwise block by block: same codes, struct types,
+    counts and sizes, and every 8-byte word equal except where both files hold an address
+    (Blender writes memory addresses, which move when anything is reallocated)."""
+    if a == b:
+        return None
+    ba, bb = _blocks(a), _blocks(b)
+    if len(ba) != len(bb):
+        return f"{len(ba)} blocks before, {len(bb)} after"
+    for k, (x, y) in enumerate(zip(ba, bb)):
+        if x[:3] != y[:3] or len(x[4]) != len(y[4]):
+            return f"block {k}: {x[:3]} {len(x[4])} bytes before, {y[:3]} {len(y[4])} after"
+        if x[4] == y[4]:
+            continue
+        n = len(x[4]) // 8
+        wa, wb = np.frombuffer(x[4][:n * 8], "<u8"), np.frombuffer(y[4][:n * 8], "<u8")
+        bad = (wa != wb) & ~(_pointer_like(wa, ba) & _pointer_like(wb, bb))
+        if bad.any() or x[4][n * 8:] != y[4][n * 8:]:
+            w = int(np.flatnonzero(bad)[0]) if bad.any() else n
+            return f"block {k} ({x[0]!r}, struct {x[1]}): word {w} differs"
+    return None
 
 
 LAYOUT = {"FLOAT_COLOR": ("color", 4, np.float32), "BYTE_COLOR": ("color", 4, np.float32),
@@ -112,10 +165,14 @@ class StageToken:
         return self.hit
 
 
-def test_saving_twice_gives_the_same_bytes(fresh, tmp_path):
-    """The control for the byte comparisons below: an unchanged scene saves to identical files."""
-    cornell()
-    assert save(tmp_path / "a.blend") == save(tmp_path / "b.blend")
+def test_file_comparison_sees_the_same_data_and_a_changed_value(fresh, tmp_path):
+    """The control for the comparisons below: an unchanged scene saves the same (mostly the very
+    same bytes), and moving one vertex by 1e-6 m is seen."""
+    objs = cornell()
+    a = save(tmp_path / "a.blend")
+    assert same_blend(a, save(tmp_path / "b.blend")) is None
+    objs["floor"].data.vertices[0].co.x += 1e-6
+    assert same_blend(a, save(tmp_path / "c.blend")) is not None
 
 
 @pytest.mark.parametrize("stage", STAGES)
@@ -131,7 +188,7 @@ def test_cancel_at_every_stage_leaves_the_file_byte_for_byte(fresh, mod, tmp_pat
     assert j.cancelled and j.result is None, f"not cancelled at {stage}; stages seen {sorted(set(token.seen))}"
     with pytest.raises(job.BakeError, match="cancelled"):
         job.finish(bpy.context, props, j)
-    assert save(tmp_path / "after.blend") == before
+    assert same_blend(before, save(tmp_path / "after.blend")) is None
 
 
 class DiskFull(OSError):
@@ -195,6 +252,29 @@ def test_failed_rebake_restores_the_previous_bake(fresh, mod, monkeypatch):
     assert datablocks() == first
 
 
+def test_failed_write_removes_other_data_it_added(fresh, mod, monkeypatch):
+    """A write that adds more than its attribute (another attribute, a UV map for an unwrap) and then
+    fails: all of it goes."""
+    floor, lamp = lamp_over_floor()
+    configure(selection="ALL")
+    before = datablocks()
+    writers = mod("operators.writers")
+    real = writers.write_color_attribute
+
+    def adds_then_fails(mesh, *args, **kw):
+        real(mesh, *args, **kw)
+        mesh.uv_layers.new(name="BakeUnwrap")
+        mesh.attributes.new("bake_scratch", "FLOAT", "POINT")
+        if mesh == lamp.data:
+            raise DiskFull(28, "No space left on device")
+
+    monkeypatch.setattr(writers, "write_color_attribute", adds_then_fails)
+    _bake_through_the_job(mod, "writing the bake failed")
+    for me in (floor.data, lamp.data):
+        assert "BakeUnwrap" not in me.uv_layers and "bake_scratch" not in me.attributes
+    assert datablocks() == before
+
+
 def test_image_write_failure_leaves_no_image(fresh, mod, monkeypatch, tmp_path):
     """Texture target, two meshes: the second image fails once it exists (disk full while packing
     its EXR, simulated): neither image is left in the file."""
@@ -207,7 +287,7 @@ def test_image_write_failure_leaves_no_image(fresh, mod, monkeypatch, tmp_path):
     _bake_through_the_job(mod, "writing the bake failed")
     assert len(calls) == 2
     assert not [i.name for i in bpy.data.images if i.name.endswith("_Radiosity")]
-    assert save(tmp_path / "after.blend") == file_before
+    assert same_blend(file_before, save(tmp_path / "after.blend")) is None
 
 
 def test_undo_after_a_bake_restores_every_data_block(fresh):
@@ -301,7 +381,7 @@ def test_linked_library_mesh_is_a_clear_error_and_nothing_is_written(fresh, mod,
     job = mod("operators.job")
     with pytest.raises(job.BakeError, match="'shelf'.*linked from library"):
         job.prepare(bpy.context, props)
-    assert save(tmp_path / "after.blend") == before
+    assert same_blend(before, save(tmp_path / "after.blend")) is None
     with pytest.raises(RuntimeError, match="'shelf'.*linked from library"):  # what the user sees
         bpy.ops.radiosity.bake()
 
@@ -317,7 +397,7 @@ def test_cli_invalid_settings_fail_before_any_work(fresh, mod, tmp_path, capsys,
     assert mod("operators.cli").handler(argv) == 1
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and what in err, err
-    assert save(tmp_path / "after.blend") == before
+    assert same_blend(before, save(tmp_path / "after.blend")) is None
 
 
 def test_python_api_rejects_an_unknown_target_and_clamps_numbers(fresh):
