@@ -7,13 +7,12 @@ The furnace (rho 0.5 ... 0.999, iteration counts) and clamping rho >= 1 live in 
 import numpy as np
 import pytest
 
-from scenes import Builder, camera, centroid_points, vertex_points
-from solver import BakePoints, Camera, Scene, SceneError, Settings, bake
+from scenes import Builder, camera, centroid_points
+from solver import BakePoints, Scene, SceneError, Settings, bake
 from solver.formfactor import point_polygon
 
 QUICK = dict(use_importance=False, error_threshold=0.05)
-QUICK_BUDGET = Settings().max_elements
-UP, DOWN = np.array([0, 0, 1.0]), np.array([0, 0, -1.0])
+UP = np.array([0, 0, 1.0])
 
 
 class Polys:
@@ -116,9 +115,10 @@ LINE_XY = np.column_stack([np.linspace(0.05, 0.95, 19), np.full(19, 0.5)])
 
 # -- stiff -----------------------------------------------------------------------------------------
 
-_GAIN = ("measured: total radiosity power 1.0035 x emitted / (1 - rho) at rho 0.99 and 0.999 (1.0008 at 0.9), "
-         "so the reflected power exceeds emitted / (1 - rho_max), the fuzz bound: scaling each receiver's "
-         "reflectance to close its form-factor row does not conserve energy exactly (solver core)")
+_GAIN = ("measured: total radiosity power 1.0035 x emitted / (1 - rho) at rho 0.99 and 0.999 (1.0008 at 0.9); "
+         "at 0.999 the reflected power then exceeds the issue's bound emitted / (1 - rho_max). Likely cause: "
+         "scaling each receiver's reflectance to close its form-factor row does not conserve energy exactly "
+         "(solver core)")
 
 
 @pytest.mark.parametrize("rho", [0.9, pytest.param(0.99, marks=pytest.mark.xfail(strict=False, reason=_GAIN)),
@@ -142,9 +142,11 @@ def test_stiff_enclosure_lit_by_one_patch(rho, record_property):
     sol = r.solution
     t = sol.transport
     emit = sol.emit_all[np.flatnonzero(sol.to_kept >= 0)][sol.hierarchy.root[t.leaves]][:, 0]
-    emitted = float((np.pi * np.repeat(emit, 2) * t.area_leaf).sum()) / 2  # the outer side sees nothing
-    inner = (sol.b[:, 0] * t.area_leaf)[0::2].sum() + (sol.b[:, 0] * t.area_leaf)[1::2].sum()
-    total = float(inner) - emitted  # the outward sides carry only their emission
+    lamp = np.pi * np.repeat(emit, 2) * t.area_leaf  # each side of the lamp emits pi E A
+    emitted = float(lamp.sum()) / 2  # the inner side's, into the room
+    # nothing outside the box is lit, so the outer sides' radiosity is their own emission: the room
+    # holds all the radiosity power but the lamp's outer side
+    total = float((sol.b[:, 0] * t.area_leaf).sum()) - emitted
     iters = [it["cg_iterations"] for it in r.report["iterations"]]
     msg = f"rho={rho}: CG iterations per round {iters}, {seconds:.2f} s"
     record_property("stiff", msg)
@@ -215,7 +217,7 @@ def test_emitters_spanning_eight_decades_in_one_scene():
       threshold or epsilon is absolute in radiance.
     - No refinement (budget 1, so every box has the same elements): each box's values divided
       by its lamp's strength agree with those of the unit-lamp box within 5 % (the boxes draw
-      different random rays: 2.3 % measured). Float32 anywhere would quantise the 1e-4 box to
+      different random rays: 2.9 % measured). Float32 anywhere would quantise the 1e-4 box to
       steps of 1e4 x 6e-8 = 6e-4, several times its values.
     - Refined: effort follows power (the error is relative to the whole scene's response), so
       the dim boxes keep coarser elements; each stays within 10 % of the same box baked alone
