@@ -50,6 +50,7 @@ class BakeJob:
         self.texture = None  # texture.TexturePlan for texture bakes (images filled by run())
         self.uv_created = {}  # texture bakes: {object name: (L, 2)} RadiosityUV unwraps to add on success
         self.refined_triangles = None  # per target: its Scene.triangles indices (REFINED)
+        self.refined_normals = None  # per target: None or its triangles' smooth corner normals (REFINED)
         self.error = None
         self.cancelled = False
         self.seconds = 0.0
@@ -139,7 +140,7 @@ def prepare(context, props) -> BakeJob:
     job.info["output_mesh"] = props.output_mesh
     if props.output_mesh == "REFINED":
         job.info["face_budget"] = int(props.face_budget)
-        job.refined_triangles = refined.triangle_ranges(job.targets, job.points.triangles)
+        refined.plan(job)  # each target's triangles and smooth corner normals
     return job
 
 

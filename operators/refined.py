@@ -50,19 +50,35 @@ def check(props):
     return None
 
 
-def triangle_ranges(targets, point_triangles):
-    """(T,) Scene.triangles indices of each target object (its fan triangles are contiguous)."""
+def plan(job):
+    """Main thread, before solving: each target's Scene.triangles indices (its fan triangles are
+    contiguous) and, where it has smooth faces, its triangles' corner normals (world space)."""
     import bpy
 
-    out = []
-    for t in targets:
-        me = bpy.data.objects[t.object_name].data
-        total = np.empty(len(me.polygons), dtype=np.int64)
-        me.polygons.foreach_get("loop_total", total)
+    from .export import corner_normals
+
+    job.refined_triangles, job.refined_normals = [], []
+    for t in job.targets:
+        obj = bpy.data.objects[t.object_name]
+        me = obj.data
+        m = np.array(obj.matrix_world, dtype=np.float64)
+        tri_c, tri_face = _fan(me, np.linalg.det(m[:3, :3]) < 0)
         # corner 0 of polygon 0 lies on the object's first triangle (export.corner_triangle)
-        first = int(point_triangles[t.start])
-        out.append(np.arange(first, first + int(np.maximum(total - 2, 0).sum())))
-    return out
+        first = int(job.points.triangles[t.start])
+        ids = np.arange(first, first + len(tri_c))
+        job.refined_triangles.append(ids)
+        smooth = np.zeros(len(me.polygons), dtype=bool)
+        me.polygons.foreach_get("use_smooth", smooth)
+        if not smooth.any():
+            job.refined_normals.append(None)
+            continue
+        p = np.asarray(job.scene.vertices)[np.asarray(job.scene.triangles)[ids]]
+        flat = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        flat /= np.maximum(np.linalg.norm(flat, axis=1, keepdims=True), 1e-300)
+        n = np.repeat(flat[:, None], 3, axis=1)
+        sm = smooth[tri_face]
+        n[sm] = corner_normals(me, m[:3, :3])[tri_c[sm]]
+        job.refined_normals.append(n)
 
 
 def solve(job, result, on_event, cancel):
@@ -71,7 +87,8 @@ def solve(job, result, on_event, cancel):
 
     meshes, info = refined.bake_meshes(result, job.refined_triangles, max_faces=job.info["face_budget"],
                                        error_threshold=job.settings.error_threshold,
-                                       quantity=job.info["quantity"], on_event=on_event, cancel=cancel)
+                                       quantity=job.info["quantity"], corner_normals=job.refined_normals,
+                                       on_event=on_event, cancel=cancel)
     return meshes, info
 
 

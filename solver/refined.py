@@ -177,30 +177,39 @@ def _conform(roots, lat, level, canon, canon_pos, n_lat) -> _Conforming:
     inv = inv.reshape(-1, 3)
     key_pos = _key_positions(keys, flat_lat[first], flat_roots[first], canon_pos, tri_pos, n_lat)
 
-    # lattice points strictly inside each element edge that are corners of another element
+    # vertices of other elements strictly inside each element's edges. Elements come from midpoint
+    # splits of input triangles that share whole edges, so a vertex at a quarter of an edge means
+    # the neighbour there was split twice, and its first split put a vertex at the midpoint: look
+    # for midpoints, and inside the halves only where one was found.
     step = n_lat >> level.astype(np.int64)
-    q_elem, q_edge, q_s, q_lat = [], [], [], []
-    inner = step - 1
-    for k in range(3):
-        if inner.max(initial=0) <= 0:
+    seg_e = np.repeat(np.arange(len(roots)), 3)
+    seg_k = np.tile(np.arange(3), len(roots))
+    seg_a = lat[seg_e, seg_k]
+    seg_b = lat[seg_e, (seg_k + 1) % 3]
+    seg_n = np.repeat(step, 3)  # segment length in lattice steps
+    found_e, found_k, found_s, found_lat, found_hit = [], [], [], [], []
+    while True:
+        live = seg_n >= 2
+        seg_e, seg_k, seg_a, seg_b, seg_n = seg_e[live], seg_k[live], seg_a[live], seg_b[live], seg_n[live]
+        if len(seg_e) == 0:
             break
-        p, q = lat[:, k], lat[:, (k + 1) % 3]
-        direction = (q - p) // step[:, None]
-        e_rep = np.repeat(np.arange(len(roots)), inner)
-        s = np.arange(inner.sum()) - np.repeat(np.cumsum(inner) - inner, inner) + 1
-        q_elem.append(e_rep)
-        q_edge.append(np.full(len(e_rep), k))
-        q_s.append(s)
-        q_lat.append(p[e_rep] + s[:, None] * direction[e_rep])
+        mid = (seg_a + seg_b) // 2
+        hit = _find(keys, _keys(mid, roots[seg_e], canon))
+        ok = hit >= 0
+        found_e.append(seg_e[ok])
+        found_k.append(seg_k[ok])
+        found_s.append(np.abs(mid[ok] - lat[seg_e[ok], seg_k[ok]]).max(axis=1))
+        found_lat.append(mid[ok])
+        found_hit.append(hit[ok])
+        e2, k2, n2 = np.repeat(seg_e[ok], 2), np.repeat(seg_k[ok], 2), np.repeat(seg_n[ok] // 2, 2)
+        a2 = np.stack([seg_a[ok], mid[ok]], 1).reshape(-1, 3)
+        b2 = np.stack([mid[ok], seg_b[ok]], 1).reshape(-1, 3)
+        seg_e, seg_k, seg_a, seg_b, seg_n = e2, k2, a2, b2, n2
+    q_elem = np.concatenate(found_e) if found_e else np.zeros(0, dtype=np.int64)
     hit = np.zeros(0, dtype=np.int64)
-    if q_elem:
-        q_elem, q_edge, q_s = np.concatenate(q_elem), np.concatenate(q_edge), np.concatenate(q_s)
-        q_lat = np.concatenate(q_lat)
-        hit = _find(keys, _keys(q_lat, roots[q_elem], canon))
-        found = hit >= 0
-        q_elem, q_edge, q_s, q_lat, hit = q_elem[found], q_edge[found], q_s[found], q_lat[found], hit[found]
-    else:
-        q_elem = np.zeros(0, dtype=np.int64)
+    if len(q_elem):
+        q_edge, q_s = np.concatenate(found_k), np.concatenate(found_s)
+        q_lat, hit = np.concatenate(found_lat), np.concatenate(found_hit)
 
     plain = np.ones(len(roots), dtype=bool)
     plain[q_elem] = False
@@ -263,29 +272,34 @@ def _group_scores(h, parents, b_front, psi_front):
 class _Shading:
     """Gathered values at named points, each gathered once.
 
-    A point is a vertex name and the plane it is seen on (the input triangle's normal): corners
-    of coplanar faces at one vertex share one gather, so the colours are continuous across every
-    edge inside a flat region; faces of different orientation at a vertex (a crease) get their own.
+    A point is a vertex name and the normal it is shaded with (the input triangle's, or its
+    interpolated corner normals on smooth faces): corners at one vertex with one normal share one
+    gather, so the colours are continuous across every edge inside a flat or smooth region;
+    faces meeting at a crease get their own.
     """
 
-    def __init__(self, result, kept_all, normal, on_event, cancel):
-        self.result, self.kept_all, self.normal = result, kept_all, normal
+    def __init__(self, result, kept_all, corner_normals, n_lat, on_event, cancel):
+        self.result, self.kept_all = result, kept_all
+        self.corner_normals, self.n_lat = corner_normals, n_lat
         self.on_event, self.cancel = on_event, cancel
         self.names = np.zeros((0, 7), dtype=np.int64)
         self.combined = np.zeros((0, 3))
         self.lighting = np.zeros((0, 3))
 
-    def ids(self, roots, keys, pos):
-        """Point index of each (kept triangle roots (M,), names keys (M, 4), positions (M, 3))."""
+    def ids(self, roots, keys, pos, lat):
+        """Point index of each (kept triangle roots (M,), names keys (M, 4), positions (M, 3),
+        lattice barycentrics lat (M, 3))."""
         if len(roots) == 0:
             return np.zeros(0, dtype=np.int64)
-        names = np.column_stack([keys, np.rint(self.normal[roots] * 1e6).astype(np.int64)])
+        nrm = np.einsum("mk,mkc->mc", lat / self.n_lat, self.corner_normals[roots])
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        names = np.column_stack([keys, np.rint(nrm * 1e5).astype(np.int64)])
         uniq, first, inv = np.unique(names, axis=0, return_index=True, return_inverse=True)
         hit = _find(self.names, uniq)
         miss = np.flatnonzero(hit < 0)
         if len(miss):
             r = roots[first[miss]]
-            pts = BakePoints(positions=pos[first[miss]], normals=self.normal[r], triangles=self.kept_all[r])
+            pts = BakePoints(positions=pos[first[miss]], normals=nrm[first[miss]], triangles=self.kept_all[r])
             c, li = self.result.evaluate(pts, self.on_event, self.cancel)
             hit[miss] = len(self.names) + np.arange(len(miss))
             self.names = np.concatenate([self.names, uniq[miss]])
@@ -301,7 +315,7 @@ def _element_points(lat, roots, canon, canon_pos, n_lat):
     pts = np.concatenate([lat, mids], axis=1).reshape(-1, 3)
     r = np.repeat(roots, 6)
     keys = _keys(pts, r, canon)
-    return r, keys, _key_positions(keys, pts, r, canon_pos, canon_pos[canon], n_lat)
+    return r, keys, _key_positions(keys, pts, r, canon_pos, canon_pos[canon], n_lat), pts
 
 
 def _subdivide_lattice(lat):
@@ -313,13 +327,15 @@ def _subdivide_lattice(lat):
 
 
 def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: float = 0.01,
-                quantity: str = "COMBINED", max_depth: int = OUTPUT_MAX_DEPTH,
+                quantity: str = "COMBINED", corner_normals=None, max_depth: int = OUTPUT_MAX_DEPTH,
                 weld_tolerance: float = WELD_TOLERANCE, on_event=None, cancel=None):
     """Conforming meshes over the solved leaves, one per object, coloured by the final gather.
 
     result: solver.bake's BakeResult. objects: list of (T,) int arrays of Scene.triangles
     indices, one per output object. quantity: 'COMBINED' or 'LIGHTING', the one whose error
-    drives the mesh.
+    drives the mesh. corner_normals: None, or per object None or (T, 3, 3) unit normals at its
+    triangles' corners (smooth faces: Cycles shades them with the interpolated split normal);
+    default: each input triangle's own normal.
 
     1. Output elements start as the solver's leaves. If their conforming mesh has more than
        max_faces faces (all objects together), sibling leaves whose split changed the
@@ -406,13 +422,18 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     seen = psi_node[out] > 0
     mean_imp = (psi_node[out] * h.area[out])[seen].sum() / max(h.area[out][seen].sum(), 1e-300)
     weight_node = psi_node / mean_imp if mean_imp > 0 else np.zeros_like(psi_node)
-    shading = _Shading(result, kept_all, h.normal, on_event, cancel)
+    kn = np.repeat(h.normal[:len(kept_tri), None], 3, axis=1)  # (kept, 3, 3) corner normals
+    for tri_ids, cn in zip(objects, corner_normals or [None] * len(objects)):
+        if cn is not None:
+            k = to_kept[np.asarray(tri_ids, dtype=np.int64)]
+            kn[k[k >= 0]] = np.asarray(cn, dtype=np.float64)[k >= 0]
+    shading = _Shading(result, kept_all, kn, n_lat, on_event, cancel)
     value = "combined" if quantity == "COMBINED" else "lighting"
     split_rounds = 0
     splits = 0
     while True:
-        r6, k6, p6 = _element_points(e_lat, e_root, canon, v, n_lat)
-        ids = shading.ids(r6, k6, p6).reshape(-1, 6)
+        r6, k6, p6, l6 = _element_points(e_lat, e_root, canon, v, n_lat)
+        ids = shading.ids(r6, k6, p6, l6).reshape(-1, 6)
         vals = getattr(shading, value)[ids]  # (E, 6, 3)
         ends = 0.5 * (vals[:, 0:3] + np.roll(vals[:, 0:3], -1, axis=1))
         err = np.abs(vals[:, 3:6] - ends).max(axis=(1, 2))
@@ -450,8 +471,8 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
 
     # colours at every face corner (fan centroids are gathered here)
     corner_roots = np.repeat(conf.face_root, 3)
-    corner_ids = shading.ids(corner_roots, conf.keys[conf.faces_key.ravel()],
-                             conf.key_pos[conf.faces_key.ravel()]).reshape(-1, 3)
+    corner_ids = shading.ids(corner_roots, conf.keys[conf.faces_key.ravel()], conf.key_pos[conf.faces_key.ravel()],
+                             conf.corner_lattice.reshape(-1, 3)).reshape(-1, 3)
     meshes = []
     face_owner = owner[conf.face_root]
     for o, tri_ids in enumerate(objects):

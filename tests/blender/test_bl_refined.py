@@ -407,3 +407,39 @@ def test_cli_refined_output_with_inspection(fresh, mod, capsys):
     assert len(me.polygons) <= 300 and rep["max_faces"] == 300
     assert rep["budget_reached"]  # the lamp's falloff asks for more than 300 faces at error 0.01
     assert any("face budget of 300 reached" in w for w in last_report()["warnings"])
+
+
+def test_smooth_faces_are_shaded_with_their_split_normals(fresh):
+    """A smooth UV sphere under a sun (angle 0, black world, nothing else): every bake point's value
+    is albedo x S x cos / pi with its normal, so the refined mesh's colour at an original vertex
+    must equal the original bake's there (same point, same split normal), while the facet normal
+    would be off by the facets' angle (16 segments: up to ~11 degrees)."""
+    me = bpy.data.meshes.new("Ball")
+    bm = bmesh.new()
+    bmesh.ops.create_uvsphere(bm, u_segments=16, v_segments=8, radius=1.0)
+    for f in bm.faces:
+        f.smooth = True
+    bm.to_mesh(me)
+    bm.free()
+    me.materials.append(material("white", (0.8, 0.8, 0.8)))
+    ball = bpy.data.objects.new("Ball", me)
+    bpy.context.scene.collection.objects.link(ball)
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    sun.data.energy, sun.data.angle = 3.0, 0.0
+    sun.rotation_euler = (0.7, 0.2, 0.0)
+    bpy.context.scene.collection.objects.link(sun)
+    bpy.context.view_layer.update()
+    configure(output_mesh="ORIGINAL", error_threshold=0.1)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    original = colors(ball)[:, :3]
+    configure(output_mesh="REFINED", face_budget=600, error_threshold=0.1)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    out = bpy.data.objects["Ball_radiosity"]
+    assert all(p.use_smooth for p in out.data.polygons)
+    co_o = np.array([v.co for v in me.vertices])
+    co_r = np.array([v.co for v in out.data.vertices])
+    match = np.array([np.argmin(np.linalg.norm(co_r - c, axis=1)) for c in co_o])
+    assert np.linalg.norm(co_r[match] - co_o, axis=1).max() < 1e-5  # every original vertex is kept
+    refined = colors(out)[:, :3][match]
+    # 1e-4 of the brightest value: the same computation at the same point, up to float32 storage
+    assert np.abs(refined - original).max() < 1e-4 * original.max()
