@@ -443,3 +443,46 @@ def test_smooth_faces_are_shaded_with_their_split_normals(fresh):
     refined = colors(out)[:, :3][match]
     # 1e-4 of the brightest value: the same computation at the same point, up to float32 storage
     assert np.abs(refined - original).max() < 1e-4 * original.max()
+
+
+class _Layout:
+    """Stands in for UILayout (no window in background mode): records properties and labels drawn."""
+
+    def __init__(self, log):
+        self.__dict__["log"] = log
+
+    def __setattr__(self, name, value):
+        pass
+
+    def __getattr__(self, name):
+        def call(*args, **kw):
+            if name == "prop":
+                self.log.append(args[1])
+            elif name == "label":
+                self.log.append(kw.get("text", ""))
+            return _Layout(self.log)
+        return call
+
+
+def test_panel_shows_refined_settings_and_figures(fresh):
+    s = bpy.context.scene.radiosity
+    assert (s.output_mesh, s.use_inspection, s.hide_original) == ("ORIGINAL", False, False)
+
+    class Self:
+        layout = _Layout([])
+
+    bpy.types.RENDER_PT_radiosity_bake.draw(Self(), bpy.context)
+    assert "output_mesh" in Self.layout.log and "face_budget" not in Self.layout.log
+    s.output_mesh = "REFINED"
+    s.last_report = json.dumps({"seconds": 1.0, "objects": 1, "points": 4,
+                                "refined": {"faces": 1234, "budget_reached": True}})
+    Self.layout = _Layout([])
+    bpy.types.RENDER_PT_radiosity_bake.draw(Self(), bpy.context)
+    assert {"face_budget", "use_inspection", "hide_original"} <= set(Self.layout.log)
+    assert "1,234 faces (budget reached)" in Self.layout.log
+    s.target = "TEXTURE"  # refined meshes carry colour attributes: a clear error, nothing written
+    floor, _ = lamp_over_floor(uv=True)
+    configure(output_mesh="REFINED", target="TEXTURE")
+    with pytest.raises(RuntimeError, match="set Target to Color Attribute"):
+        bpy.ops.radiosity.bake()
+    assert "floor_radiosity" not in bpy.data.objects
