@@ -9,7 +9,7 @@ import pytest
 from bpy_extras.object_utils import world_to_camera_view
 from mathutils import Vector
 
-from bl_helpers import colors, configure, grid_mesh, lamp_over_floor, last_report, material
+from bl_helpers import colors, configure, grid_mesh, lamp_over_floor, last_report, material, snapshot
 
 EMIT = 5.0  # radiance of the emitters, W m^-2 sr^-1
 LIGHT_Z, OCC_Z, LIGHT_HALF, OCC_HALF = 2.0, 1.0, 0.5, 0.3
@@ -486,3 +486,17 @@ def test_panel_shows_refined_settings_and_figures(fresh):
     with pytest.raises(RuntimeError, match="set Target to Color Attribute"):
         bpy.ops.radiosity.bake()
     assert "floor_radiosity" not in bpy.data.objects
+
+
+def test_undo_removes_the_refined_objects_and_unhides_the_original(fresh):
+    floor, _ = lamp_over_floor()
+    configure(output_mesh="REFINED", face_budget=500, hide_original=True)
+    bpy.ops.ed.undo_push(message="scene built")  # the undo stack's first step cannot be undone to
+    bpy.ops.ed.undo_push(message="before bake")
+    before = snapshot()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert "floor_radiosity" in bpy.data.objects and bpy.data.objects["floor"].hide_render
+    bpy.ops.ed.undo()
+    assert snapshot() == before
+    assert "floor_radiosity" not in bpy.data.objects and "Radiosity Bake" not in bpy.data.collections
+    assert not bpy.data.objects["floor"].hide_render
