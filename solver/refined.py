@@ -1,20 +1,22 @@
-"""The solved hierarchy as geometry: a conforming triangle mesh over the leaf elements, per object.
+"""The solved hierarchy as geometry: a conforming triangle mesh over the elements, per object.
 
 Blender 2.4x's radiosity could "Add New Meshes" from its elements; ours follow importance, so
-the detail lands where the camera needs it. Leaves of different depths meet in T-junctions
-(a vertex of the finer side in the middle of the coarser side's edge); the coarse element is
-triangulated through those vertices, so the mesh is watertight and its vertex colours are
-continuous. Colours come from the final gather at the mesh's vertices
-(``Solution.evaluate``), not from the patch constants.
+the detail lands where the camera needs it. The output elements are the solver's leaves, split
+further where the colours gathered at an element's edge midpoints differ from the linear colours
+the mesh would show there (importance-weighted), and merged back towards the input triangles when
+a face budget asks for it. Elements of different depths meet in T-junctions (a vertex of the finer
+side in the middle of the coarser side's edge); the coarse element is triangulated through those
+vertices, so the mesh is watertight and its vertex colours are continuous. Colours come from the
+final gather at the mesh's vertices (``BakeResult.evaluate``), not from the patch constants.
 
-Vertices are identified exactly: each element corner is a point of its input triangle's
-dyadic lattice (integer barycentrics with denominator 2**depth), named by the input vertex,
-the input edge (between two welded input vertices) or the input triangle it lies on. Input
-vertices of one object closer than a tolerance relative to the object's size are welded
-first, so two input triangles meeting along an edge name the lattice points on it alike.
+Vertices are identified exactly: each element corner is a point of its input triangle's dyadic
+lattice (integer barycentrics with denominator 2**(depth + 1)), named by the input vertex, the
+input edge (between two welded input vertices) or the input triangle it lies on. Input vertices
+of one object closer than a tolerance relative to the object's size are welded first, so two
+input triangles meeting along an edge name the lattice points on it alike.
 
     meshes, info = bake_meshes(result, objects, max_faces=100_000, error_threshold=0.01)
-    meshes[0].faces, meshes[0].combined, meshes[0].error, ...
+    meshes[0].positions, meshes[0].faces, meshes[0].combined, meshes[0].error, ...
 
 All positions are world space, metres. No bpy.
 """
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .hierarchy import barycentric
 from .scene import BakePoints
 
 WELD_TOLERANCE = 1e-6  # input vertices of one object closer than this share of its diagonal are one
@@ -90,8 +93,6 @@ def weld(points: np.ndarray, tol: float) -> np.ndarray:
 def _lattice(h, elements, kept_tri, v, n_lat):
     """(E, 3, 3) integer barycentrics * n_lat of the elements' corners in their input triangles."""
     root_tri = v[kept_tri[h.root[elements]]]  # (E, 3, 3)
-    from .hierarchy import barycentric
-
     corners = h.tri[elements]
     b = np.stack([barycentric(root_tri, corners[:, k]) for k in range(3)], axis=1)
     lat = np.rint(b * n_lat).astype(np.int64)
