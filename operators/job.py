@@ -140,6 +140,7 @@ def prepare(context, props) -> BakeJob:
     job.info["output_mesh"] = props.output_mesh
     if props.output_mesh == "REFINED":
         job.info["face_budget"] = int(props.face_budget)
+        job.info["inspect"] = bool(props.use_inspection)
         refined.plan(job)  # each target's triangles and smooth corner normals
     return job
 

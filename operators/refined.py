@@ -88,6 +88,7 @@ def solve(job, result, on_event, cancel):
     meshes, info = refined.bake_meshes(result, job.refined_triangles, max_faces=job.info["face_budget"],
                                        error_threshold=job.settings.error_threshold,
                                        quantity=job.info["quantity"], corner_normals=job.refined_normals,
+                                       inspect=job.info.get("inspect", False),
                                        on_event=on_event, cancel=cancel)
     return meshes, info
 

@@ -50,7 +50,7 @@ class RefinedMesh:
     importance: np.ndarray  # (F,) importance density of the written side, / its largest value in the scene
     combined: np.ndarray  # (F, 3, 3) outgoing radiance at each corner (gathered at its vertex)
     lighting: np.ndarray  # (F, 3, 3) irradiance / pi at each corner
-    error: np.ndarray  # (F,) estimated error of the face's linear colours, in the quantity's units
+    error: np.ndarray  # (F,) estimated error of the face's linear colours, quantity's units (NaN: not measured)
 
 
 @dataclass
@@ -328,7 +328,8 @@ def _subdivide_lattice(lat):
 
 
 def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: float = 0.01,
-                quantity: str = "COMBINED", corner_normals=None, max_depth: int = OUTPUT_MAX_DEPTH,
+                quantity: str = "COMBINED", corner_normals=None, inspect: bool = False,
+                max_depth: int = OUTPUT_MAX_DEPTH,
                 weld_tolerance: float = WELD_TOLERANCE, on_event=None, cancel=None):
     """Conforming meshes over the solved leaves, one per object, coloured by the final gather.
 
@@ -336,7 +337,8 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     indices, one per output object. quantity: 'COMBINED' or 'LIGHTING', the one whose error
     drives the mesh. corner_normals: None, or per object None or (T, 3, 3) unit normals at its
     triangles' corners (smooth faces: Cycles shades them with the interpolated split normal);
-    default: each input triangle's own normal.
+    default: each input triangle's own normal. inspect: measure the error of every face (else only
+    of elements that may still split; the others' error is NaN).
 
     1. Output elements start as the solver's leaves. If their conforming mesh has more than
        max_faces faces (all objects together), sibling leaves whose split changed the
@@ -433,22 +435,30 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     split_rounds = 0
     splits = 0
     while True:
-        r6, k6, p6, l6 = _element_points(e_lat, e_root, canon, v, n_lat)
-        ids = shading.ids(r6, k6, p6, l6).reshape(-1, 6)
-        vals = getattr(shading, value)[ids]  # (E, 6, 3)
-        ends = 0.5 * (vals[:, 0:3] + np.roll(vals[:, 0:3], -1, axis=1))
-        err = np.abs(vals[:, 3:6] - ends).max(axis=(1, 2))
-        if budget_reached or split_rounds >= max_depth:
+        room = max_faces - len(conf.faces_key)
+        splitting = not budget_reached and split_rounds < max_depth
+        # probe (gather at corners and edge midpoints) what may split, or everything for inspection
+        probe = np.ones(len(e_root), dtype=bool) if inspect else (
+            (weight_node[e_src] > 0) & (e_level < max_depth) if splitting else np.zeros(len(e_root), dtype=bool))
+        err = np.full(len(e_root), np.nan)
+        sel = np.flatnonzero(probe)
+        if len(sel):
+            r6, k6, p6, l6 = _element_points(e_lat[sel], e_root[sel], canon, v, n_lat)
+            ids = shading.ids(r6, k6, p6, l6).reshape(-1, 6)  # gathers first: it grows the arrays
+            vals = getattr(shading, value)[ids]  # (S, 6, 3)
+            ends = 0.5 * (vals[:, 0:3] + np.roll(vals[:, 0:3], -1, axis=1))
+            err[sel] = np.abs(vals[:, 3:6] - ends).max(axis=(1, 2))
+        if not splitting or len(sel) == 0:
             break
         peak = np.zeros(len(objects))
-        np.maximum.at(peak, owner[e_root], vals[:, :3].max(axis=(1, 2)))
+        np.maximum.at(peak, owner[e_root[sel]], vals[:, :3].max(axis=(1, 2)))
         tol = error_threshold * np.maximum(peak[owner[e_root]], 1e-300)
-        score = err * weight_node[e_src] / tol
+        score = np.nan_to_num(err * weight_node[e_src] / tol)
         want = np.flatnonzero((score > 1.0) & (e_level < max_depth))
         if len(want) == 0:
             break
         want = want[np.argsort(-score[want], kind="stable")]
-        count = min(len(want), max(0, (max_faces - len(conf.faces_key)) // 6))
+        count = min(len(want), room // 6)
         accepted = None
         while count > 0:
             split = np.zeros(len(e_root), dtype=bool)

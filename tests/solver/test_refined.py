@@ -23,7 +23,7 @@ def box_bake():
 @pytest.fixture(scope="module")
 def box_mesh(box_bake):
     s, res, box = box_bake
-    return bake_meshes(res, [box], max_faces=4000, error_threshold=0.05, quantity="LIGHTING")
+    return bake_meshes(res, [box], max_faces=4000, error_threshold=0.05, quantity="LIGHTING", inspect=True)
 
 
 def edge_uses(faces):
