@@ -151,8 +151,8 @@ def write(context, props, job, summary):
     made = []
     for target, rm in zip(job.targets, meshes):
         orig = bpy.data.objects.get(target.object_name)
-        if orig is None or orig.type != "MESH":
-            summary["warnings"].append(f"object '{target.object_name}' is gone; no refined mesh made")
+        if orig is None or orig.type != "MESH" or len(orig.data.loops) != target.stop - target.start:
+            summary["warnings"].append(f"object '{target.object_name}' changed during the bake; no refined mesh made")
             continue
         m = np.array(orig.matrix_world, dtype=np.float64)
         flip = np.linalg.det(m[:3, :3]) < 0
@@ -164,7 +164,7 @@ def write(context, props, job, summary):
         colours = rm.combined if quantity == "COMBINED" else rm.lighting
         if flip:  # a mirrored object: our faces are wound for the world, Blender winds them locally
             faces, bary, colours = faces[:, ::-1], bary[:, ::-1], colours[:, ::-1]
-        local = (rm.positions - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
+        local = (rm.positions - m[:3, 3]) @ np.linalg.pinv(m[:3, :3]).T  # pinv: a scale of 0 is legal
         me = bpy.data.meshes.new(orig.name + SUFFIX)
         me.from_pydata(local.tolist(), [], faces.tolist())
         for slot in orig.material_slots:
