@@ -126,6 +126,10 @@ class Snapshot:
             if obj.type == "MESH" and obj.data.name_full not in seen:
                 seen.add(obj.data.name_full)
                 self.meshes.append(_Mesh(obj.data, None if texture else name, writers.OWNER_KEY))
+        # every image of ours, whatever its name: a re-bake rewrites them in place
+        known = {im.pointer for im in self.images}
+        self.images += [_Image(i) for i in bpy.data.images
+                        if i.get(writers.IMAGE_OWNER_KEY) and i.as_pointer() not in known]
         self.view_layer = context.view_layer
         self.override = context.view_layer.material_override
 

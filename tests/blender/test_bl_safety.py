@@ -275,19 +275,37 @@ def test_failed_write_removes_other_data_it_added(fresh, mod, monkeypatch):
     assert datablocks() == before
 
 
+def _two_textured_meshes():
+    floor, lamp = lamp_over_floor(uv=True)
+    layer = lamp.data.uv_layers.new(name="UVMap")
+    corner = np.array([lamp.data.vertices[l.vertex_index].co[:2] for l in lamp.data.loops]) / 0.5 + 0.5
+    layer.data.foreach_set("uv", corner.astype(np.float32).ravel())
+    configure(selection="ALL", target="TEXTURE", texture_size=16)
+    return floor, lamp
+
+
 def test_image_write_failure_leaves_no_image(fresh, mod, monkeypatch, tmp_path):
     """Texture target, two meshes: the second image fails once it exists (disk full while packing
     its EXR, simulated): neither image is left in the file."""
-    floor, lamp = lamp_over_floor(uv=True)
-    layer = lamp.data.uv_layers.new(name="UVMap")
-    layer.data.foreach_set("uv", np.tile([0.25, 0.25], len(lamp.data.loops)).astype(np.float32))
-    configure(selection="ALL", target="TEXTURE", texture_size=16)
+    _two_textured_meshes()
     file_before = save(tmp_path / "before.blend")
     calls = _fail_on_second(monkeypatch, mod("operators.writers"), "write_image")
     _bake_through_the_job(mod, "writing the bake failed")
     assert len(calls) == 2
     assert not [i.name for i in bpy.data.images if i.name.endswith("_Radiosity")]
     assert same_blend(file_before, save(tmp_path / "after.blend")) is None
+
+
+def test_failed_texture_rebake_restores_the_previous_images(fresh, mod, monkeypatch):
+    """A texture re-bake whose second image fails: both images get their previous pixels back."""
+    floor, lamp = _two_textured_meshes()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    bpy.data.materials["glow"].node_tree.nodes["Principled BSDF"].inputs["Emission Strength"].default_value = 9.0
+    first = datablocks()  # the material edit is the user's; only the bake's writes may be undone
+    calls = _fail_on_second(monkeypatch, mod("operators.writers"), "write_image")
+    _bake_through_the_job(mod, "writing the bake failed")
+    assert len(calls) == 2
+    assert datablocks() == first
 
 
 def test_undo_after_a_bake_restores_every_data_block(fresh):
