@@ -79,7 +79,7 @@ class TexturePlan:
     margin: int
     samples: int = SAMPLES
     coarse: float = 8.0
-    tolerance: float = 0.01
+    tolerance: float = 0.05
     stats: dict = field(default_factory=dict)
 
     def evaluate(self, result, on_event=None, cancel=None):

@@ -4,10 +4,16 @@ The final gather costs about 1.5 ms a point (Cornell box, two cores), so a 1024^
 gathered at every texel sample would take hours. Irradiance on a diffuse surface is smooth
 except across shadow boundaries, so each lightmapped triangle gets a mesh of quadratic
 (six-node) sub-triangles instead: the first mesh has nodes about ``coarse`` texels apart;
-a sub-triangle is split into four where an edge midpoint's gathered value departs from the
-straight line between the edge's ends by more than ``tolerance`` (relative), or where the
-share of the emitters a node sees does (a shadow boundary crosses it), until its nodes are
-``finest`` texels apart. Texel samples then read the quadratic interpolant of their leaf.
+a sub-triangle is split into four where the share of the emitters a node sees departs from
+the straight line between an edge's ends (a shadow boundary or a contact line crosses it),
+until its nodes are ``finest`` texels apart; or where an edge midpoint's gathered value
+departs from that line by more than ``tolerance`` (relative), until its nodes are
+``VALUE_FINEST`` texels apart. The shadow test is exact (fixed rays, no noise), the gathered
+values carry the gather's sampling noise (~2 % a point on the Cornell box), so value-driven
+refinement stops where a quadratic is already finer than the noise. Texel samples then read the quadratic interpolant of their leaf; a
+leaf that still wanted splitting (a discontinuity such as the line where a box stands on the
+floor) is read piecewise linearly over its four halves instead, so the jump neither rings nor
+spreads beyond half a leaf.
 
 Nodes are shared: a node on an edge between two triangles of equal shading normal is
 gathered once and serves both, so UV seams get the same value on both sides.
@@ -26,8 +32,9 @@ from .hierarchy import children_of
 from .scene import AreaLight, BakePoints, PointLight, SpotLight, SunLight
 
 COARSE = 8.0  # texels between the nodes of the first mesh
-FINEST = 0.75  # texels between the nodes of the smallest sub-triangle
-TOLERANCE = 0.01  # relative midpoint deviation from linear that splits a sub-triangle
+FINEST = 0.5  # texels between the nodes of the smallest sub-triangle (shadow-driven)
+VALUE_FINEST = 2.0  # texels between the nodes of the smallest value-driven sub-triangle
+TOLERANCE = 0.05  # relative midpoint deviation from linear that splits a sub-triangle
 VISIBILITY_TOLERANCE = 0.1  # midpoint deviation of the visible share of the emitters that splits
 EMITTER_POINTS = 64  # fixed points on the emitters for the visible share
 FLOOR = 0.02  # deviations are relative to max(local value, FLOOR * mean value)
@@ -37,6 +44,7 @@ MAX_LEVEL = 14
 _MID = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.5, 0.0, 0.5]])
 _NODE_BARY = np.concatenate([np.eye(3), _MID])
 _EDGES = ((0, 1, 3), (1, 2, 4), (2, 0, 5))  # (end, end, midpoint node)
+_PIECES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [4, 5, 3]])  # the four halves, as children_of orders them
 
 
 @dataclass
@@ -72,6 +80,7 @@ class Interpolant:
     level: np.ndarray  # (S,)
     nodes: np.ndarray  # (S, 6) index into values (leaves; -1 where not evaluated)
     values: np.ndarray  # (N, 3) lighting at the nodes
+    linear: np.ndarray  # (S,) bool: leaves read piecewise linearly (unresolved at the finest size)
     stats: dict = field(default_factory=dict)
 
     def lookup(self, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
@@ -81,14 +90,8 @@ class Interpolant:
         b = b / np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
         active = np.flatnonzero(self.child[node] >= 0)
         while len(active):
-            bb = b[active]
-            corner = np.argmax(bb, axis=1)
-            big = bb[np.arange(len(bb)), corner] >= 0.5
-            which = np.where(big, corner, 3)
-            # child k < 3 has corner k and the two midpoints next to it; child 3 is (m12, m20, m01)
-            nb = np.where(big[:, None], 2 * bb - np.eye(3)[corner], 1 - 2 * bb)
+            which, b[active] = _descend(b[active])
             node[active] = self.child[node[active]] + which
-            b[active] = np.clip(nb, 0.0, 1.0)
             active = active[self.child[node[active]] >= 0]
         v = self.values[self.nodes[node]]  # (n, 6, 3)
         l0, l1, l2 = b[:, 0:1], b[:, 1:2], b[:, 2:3]
@@ -96,7 +99,23 @@ class Interpolant:
                                 4 * l0 * l1, 4 * l1 * l2, 4 * l2 * l0], axis=1)
         out = np.einsum("ns,nsc->nc", shape, v)
         # a quadratic overshoots next to a kink; the sub-triangle's own nodes bound it
-        return np.clip(out, v.min(axis=1), v.max(axis=1))
+        out = np.clip(out, v.min(axis=1), v.max(axis=1))
+        lin = np.flatnonzero(self.linear[node])
+        if len(lin):
+            piece, lb = _descend(b[lin])
+            corners = v[lin[:, None], _PIECES[piece]]  # (m, 3, 3)
+            out[lin] = np.einsum("nk,nkc->nc", lb, corners)
+        return out
+
+
+def _descend(b):
+    """Child (0..3) of a midpoint subdivision holding barycentrics b (n, 3), and b in that child.
+
+    Child k < 3 has corner k and the two midpoints next to it; child 3 is (m12, m20, m01)."""
+    corner = np.argmax(b, axis=1)
+    big = b[np.arange(len(b)), corner] >= 0.5
+    nb = np.where(big[:, None], 2 * b - np.eye(3)[corner], 1 - 2 * b)
+    return np.where(big, corner, 3), np.clip(nb, 0.0, 1.0)
 
 
 class _NodeCache:
@@ -270,7 +289,7 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
     count = len(surface)
     active = np.arange(len(surface))
     forced = levels > 0
-    leaves, leaf_nodes = [], []
+    leaves, leaf_nodes, leaf_linear = [], [], []
     gathered_before = sum(len(v) for v in values)
     rounds = 0
     mean_value = None
@@ -279,6 +298,7 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
         a_bary = np.concatenate(bary_all)[active]
         a_lev = np.concatenate(level_all)[active]
         split = forced.copy()
+        unresolved = np.zeros(len(active), dtype=bool)
         nodes = np.full((len(active), 6), -1, np.int64)
         ev = np.flatnonzero(~forced)
         if len(ev):
@@ -299,11 +319,16 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
                 vdev = np.maximum(vdev, np.abs(vis[:, m] - 0.5 * (vis[:, i] + vis[:, j])))
             # node spacing of this sub-triangle, in texels
             spacing = surface.texels[a_tri[ev]] / 2.0 ** (a_lev[ev] + 1)
-            room = (spacing / 2 >= finest) & (a_lev[ev] < MAX_LEVEL)
-            split[ev] = room & ((dev > tolerance) | (vdev > VISIBILITY_TOLERANCE))
+            deeper = a_lev[ev] < MAX_LEVEL
+            room_v = (spacing / 2 >= finest) & deeper
+            room_d = (spacing / 2 >= max(finest, VALUE_FINEST)) & deeper
+            want_v, want_d = vdev > VISIBILITY_TOLERANCE, dev > tolerance
+            split[ev] = (room_v & want_v) | (room_d & want_d)
+            unresolved[ev] = (want_v | want_d) & ~split[ev]
         keep = np.flatnonzero(~split)
         leaves.append(active[keep])
         leaf_nodes.append(nodes[keep])
+        leaf_linear.append(unresolved[keep])
         s = np.flatnonzero(split)
         if len(s):
             kids = children_of(a_bary[s]).reshape(-1, 3, 3)
@@ -327,10 +352,12 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
             on_progress(sum(len(v) for v in values))
     node_table = np.full((count, 6), -1, np.int64)
     node_table[np.concatenate(leaves)] = np.concatenate(leaf_nodes)
+    linear = np.zeros(count, dtype=bool)
+    linear[np.concatenate(leaves)] = np.concatenate(leaf_linear)
     vals = np.concatenate(values) if values else np.zeros((0, 3))
     ch = np.concatenate(child)
     stats = {"nodes": int(len(vals)), "gathered": int(len(vals) - gathered_before), "seeded": gathered_before,
-             "leaves": int((ch < 0).sum()), "rounds": rounds,
+             "leaves": int((ch < 0).sum()), "unresolved": int(linear.sum()), "rounds": rounds,
              "max_level": int(np.concatenate(level_all).max(initial=0))}
     return Interpolant(surface, np.concatenate(bary_all), ch, np.concatenate(level_all), node_table,
-                       np.maximum(vals, 0.0), stats)
+                       np.maximum(vals, 0.0), linear, stats)

@@ -96,7 +96,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
     texture_node_spacing: FloatProperty(name="Node Spacing", default=8.0, min=0.5, max=64.0,
                                         description="Texels between the first gathered points; they are "
                                                     "refined where the lighting bends or shadows cross")
-    texture_tolerance: FloatProperty(name="Interpolation Tolerance", default=0.03, min=0.001, max=0.5,
+    texture_tolerance: FloatProperty(name="Interpolation Tolerance", default=0.05, min=0.001, max=0.5,
                                      description="Relative deviation from linear between gathered points "
                                                  "that refines them")
     texture_unwrap: EnumProperty(

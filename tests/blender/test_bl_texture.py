@@ -273,8 +273,9 @@ def _rel(ours, ref, mask):
 def test_cornell_lightmaps_agree_with_a_cycles_image_bake(fresh):
     """256^2 per object vs a Cycles image bake (tests/references/make_texture_reference.py).
 
-    The reference's own per-texel noise (measured against a second seed) is subtracted in
-    quadrature: rms(ours - ref)^2 = err^2 + noise^2. Texels darker than 5 % of the object's mean
+    The reference is the mean of two Cycles bakes with different seeds; half their difference has
+    the same per-texel noise as the mean, and that noise is subtracted in quadrature:
+    rms(ours - ref)^2 = err^2 + noise^2. Texels darker than 5 % of the object's mean
     (the floor under the blocks) are left out of the relative measure."""
     from tests.scenes import cornell
     from tests.scenes.cornell_bpy import build_cornell
@@ -291,21 +292,20 @@ def test_cornell_lightmaps_agree_with_a_cycles_image_bake(fresh):
     configure(target="TEXTURE", quantity="COMBINED", texture_size=int(ref["size"]), texture_margin=0,
               use_importance=False, error_threshold=0.05, max_elements=500_000, time_limit=0.0)
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    scale = 1.0 + params["samples"] / params["noise_samples"]
     lines, errs, all_d, all_n = [], {}, [], []
     for n in names:
         ours = pixels(bpy.data.images[f"{n}_Radiosity"])
         mask = ref[f"{n}_mask"] & (ours[..., 3] == 1)
         d = _rel(ours[..., :3], ref[f"{n}_combined"], mask)
-        noise = _rel(ref[f"{n}_noise"], ref[f"{n}_combined"], mask)
-        raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(noise ** 2) / scale)
+        noise = _rel(ref[f"{n}_combined"] + ref[f"{n}_noise"], ref[f"{n}_combined"], mask)
+        raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(noise ** 2))
         errs[n] = math.sqrt(max(raw ** 2 - sig ** 2, 0.0))
         all_d.append(d.ravel())
         all_n.append(noise.ravel())
         lines.append(f"{n}: raw {raw * 100:.2f} %, ref noise {sig * 100:.2f} %, corrected {errs[n] * 100:.2f} %, "
                      f"bias {d.mean() * 100:+.2f} %")
     d, nz = np.concatenate(all_d), np.concatenate(all_n)
-    raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(nz ** 2) / scale)
+    raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(nz ** 2))
     total = math.sqrt(max(raw ** 2 - sig ** 2, 0.0))
     rep = json.loads(bpy.context.scene.radiosity.last_report)
     print(f"Cornell 256^2 vs Cycles {params['samples']} spp: raw {raw * 100:.2f} %, reference noise "

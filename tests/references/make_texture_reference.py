@@ -1,23 +1,22 @@
 """Cycles image-bake reference of the Cornell box lightmaps (run with the bpy venv python).
 
-    python tests/references/make_texture_reference.py                 # 1024 spp seed 11 + 256 spp seed 12
-    python tests/references/make_texture_reference.py --samples 16 --noise-samples 8 --out /tmp/t.npz
+    python tests/references/make_texture_reference.py                 # 2 x 256 spp, seeds 11 and 12
+    python tests/references/make_texture_reference.py --samples 16 --out /tmp/t.npz
 
 The Cornell box of tests/scenes/cornell.py with the lightmap UVs of tests/scenes/cornell_uv.py
 (walls fill the unit square; each block is a 3 x 2 atlas of its faces), every object but the
 light baked by Cycles into its own SIZE x SIZE float image (COMBINED: emission + direct +
 indirect, margin 0), with adaptive sampling and denoising off, clamps off and 64 bounces
-(tests/scenes/cornell_bpy.configure_cycles_reference). Two bakes with different seeds: the
-reference (``--samples``, ``--seed``) and a noise probe (``--noise-samples``, ``--noise-seed``).
-Cycles' per-texel noise falls as 1/sqrt(samples), so the two give the reference's own noise:
-rms(a - b)^2 = s_ref^2 (1 + samples / noise_samples). A 16k-sample image bake of 7 x 256^2
-texels would take about 7 hours on this machine (~2e5 samples/s on 2 cores), hence the
-default of 1024 samples and the stated noise.
+(tests/scenes/cornell_bpy.configure_cycles_reference). Two bakes of ``--samples`` each with
+different seeds (``--seed``, ``--seed2``): the reference is their mean, and half their
+difference has the same per-texel noise as that mean, so the reference states its own noise.
+A 16k-sample image bake of 7 x 256^2 texels would take about 7 hours of both cores here
+(~2e5 samples/s), and the cores are shared; hence the default of 2 x 256 samples.
 
-Stores: object_names (K,), size, for each object ``<name>_combined`` (H, W, 3) and
-``<name>_noise`` (H, W, 3) float32 (row y = image row from the bottom, as bpy pixels),
-``<name>_mask`` (H, W) bool (texels Cycles baked), ``<name>_uv`` (L, 2) the corner UVs used;
-params (JSON string: samples, seeds, seconds, settings, measured noise).
+Stores: object_names (K,), size, for each object ``<name>_combined`` (H, W, 3) the mean and
+``<name>_noise`` (H, W, 3) half the difference, float32 (row y = image row from the bottom, as
+bpy pixels), ``<name>_mask`` (H, W) bool (texels both bakes wrote), ``<name>_uv`` (L, 2) the
+corner UVs used; params (JSON string: samples, seeds, seconds, settings, measured noise).
 """
 from __future__ import annotations
 
@@ -100,37 +99,35 @@ def rel_rms(a, b, mask):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--samples", type=int, default=1024)
+    ap.add_argument("--samples", type=int, default=256, help="per bake; the reference has twice as many")
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--noise-samples", type=int, default=256)
-    ap.add_argument("--noise-seed", type=int, default=12)
+    ap.add_argument("--seed2", type=int, default=12)
     ap.add_argument("--out", default=DEFAULT_OUT)
     args = ap.parse_args(argv)
 
     scene, objs, uvs, images = setup(args.size)
-    ref, t_ref = bake(scene, objs, images, args.samples, args.seed, args.size)
-    print(f"reference: {args.samples} spp, seed {args.seed}: {t_ref:.1f} s", flush=True)
-    probe, t_probe = bake(scene, objs, images, args.noise_samples, args.noise_seed, args.size)
-    print(f"noise probe: {args.noise_samples} spp, seed {args.noise_seed}: {t_probe:.1f} s", flush=True)
+    first, t1 = bake(scene, objs, images, args.samples, args.seed, args.size)
+    print(f"bake 1: {args.samples} spp, seed {args.seed}: {t1:.1f} s", flush=True)
+    second, t2 = bake(scene, objs, images, args.samples, args.seed2, args.size)
+    print(f"bake 2: {args.samples} spp, seed {args.seed2}: {t2:.1f} s", flush=True)
 
     data = {"object_names": np.array(BAKED), "size": np.array(args.size)}
     noise = {}
-    scale = 1.0 + args.samples / args.noise_samples
     for n in BAKED:
-        (a, ma), (b, mb) = ref[n], probe[n]
+        (a, ma), (b, mb) = first[n], second[n]
         mask = ma & mb
-        diff = rel_rms(b, a, mask)
-        noise[n] = {"texels": int(mask.sum()), "rel_rms_probe_vs_ref": diff,
-                    "reference_noise": diff / np.sqrt(scale), "mask_mismatch": int((ma != mb).sum())}
-        data[f"{n}_combined"] = a.astype(np.float32)
-        data[f"{n}_noise"] = b.astype(np.float32)
+        mean, half = 0.5 * (a + b), 0.5 * (a - b)
+        sig = rel_rms(mean + half, mean, mask & (mean.mean(axis=2) > 0.05 * mean.mean(axis=2)[mask].mean()))
+        noise[n] = {"texels": int(mask.sum()), "reference_noise": sig, "mask_mismatch": int((ma != mb).sum())}
+        data[f"{n}_combined"] = mean.astype(np.float32)
+        data[f"{n}_noise"] = half.astype(np.float32)
         data[f"{n}_mask"] = mask
         data[f"{n}_uv"] = uvs[n].astype(np.float32)
-        print(f"{n:12s} texels {mask.sum():6d}  probe vs ref {diff * 100:.2f} %  "
-              f"-> reference noise {noise[n]['reference_noise'] * 100:.2f} %", flush=True)
+        print(f"{n:12s} texels {mask.sum():6d}  reference noise {sig * 100:.2f} % "
+              f"(relative RMS over texels brighter than 5 % of the mean)", flush=True)
     params = {
-        "size": args.size, "samples": args.samples, "seed": args.seed, "noise_samples": args.noise_samples,
-        "noise_seed": args.noise_seed, "seconds": t_ref, "noise_seconds": t_probe,
+        "size": args.size, "samples": 2 * args.samples, "samples_per_bake": args.samples,
+        "seeds": [args.seed, args.seed2], "seconds": [t1, t2],
         "blender": bpy.app.version_string, "clamp": 0, "bounces": 64, "adaptive": False, "denoise": False,
         "bake": "COMBINED, IMAGE_TEXTURES, margin 0", "noise": noise,
     }
