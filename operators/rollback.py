@@ -3,13 +3,16 @@ mesh that cannot take the attribute, ...), everything the writes changed is put 
 
 ``atomic(finish)`` records, before ``finish`` runs, what a bake can change — the colour attribute
 of each target mesh (values, type, domain, the active and render colour names, the ownership
-property), each target image's pixels, the targets' render visibility, the view layer's material
-override, and which data-blocks exist — and restores all of it if ``finish`` raises. Data-blocks
-created by the failed writes are removed. The failure reaches the user as one BakeError line.
+property, and which attributes and UV maps it has), the pixels of every image of ours, the
+targets' render visibility, the view layer's material override, the report file, and which
+data-blocks exist — and restores all of it if ``finish`` raises. Data-blocks created by the
+failed writes are removed. The failure reaches the user as one BakeError line. Image files saved
+outside the .blend are not tracked.
 """
 from __future__ import annotations
 
 import functools
+import os
 
 import numpy as np
 
@@ -104,10 +107,17 @@ class _Image:
 class Snapshot:
     """What one bake's ``finish`` may change, recorded so ``restore`` can put it back."""
 
-    def __init__(self, context, job):
+    def __init__(self, context, props, job):
         import bpy
 
         from . import writers
+
+        # the report file, written next to the scene: put back (or removed) with it
+        self.report_path = bpy.path.abspath(props.report_path) if props.report_path else ""
+        self.report_before = None
+        if self.report_path and os.path.isfile(self.report_path):
+            with open(self.report_path, "rb") as f:
+                self.report_before = f.read()
 
         self.ids = {c: {i.as_pointer() for i in getattr(bpy.data, c)} for c in _COLLECTIONS}
         name = job.info.get("attribute", "")
@@ -151,6 +161,16 @@ class Snapshot:
             coll = getattr(bpy.data, c)
             for i in [i for i in coll if i.as_pointer() not in self.ids[c]]:
                 coll.remove(i)
+        if self.report_path:
+            try:
+                if self.report_before is None:
+                    if os.path.isfile(self.report_path):
+                        os.remove(self.report_path)
+                else:
+                    with open(self.report_path, "wb") as f:
+                        f.write(self.report_before)
+            except OSError:  # the disk that failed the write may fail this too; the scene is what matters
+                pass
 
 
 def atomic(finish):
@@ -162,7 +182,7 @@ def atomic(finish):
 
         if job.cancelled or job.error is not None or job.result is None:
             return finish(context, props, job)  # raises its own BakeError before writing anything
-        snap = Snapshot(context, job)
+        snap = Snapshot(context, props, job)
         report = props.last_report
         try:
             return finish(context, props, job)

@@ -222,6 +222,22 @@ def _bake_through_the_job(mod, error):
         job.finish(bpy.context, props, j)
 
 
+def test_write_failure_leaves_no_report_file(fresh, mod, monkeypatch, tmp_path):
+    """The run report is written before the meshes: a failed write takes it back too (a report of
+    an earlier bake that was already there is left as it was)."""
+    lamp_over_floor()
+    configure(selection="ALL", report_path=str(tmp_path / "new.json"))
+    _fail_on_second(monkeypatch, mod("operators.writers"), "write_color_attribute")
+    _bake_through_the_job(mod, "writing the bake failed")
+    assert not (tmp_path / "new.json").exists()
+    old = tmp_path / "old.json"
+    old.write_text('{"earlier": true}')
+    configure(selection="ALL", report_path=str(old))
+    _fail_on_second(monkeypatch, mod("operators.writers"), "write_color_attribute")  # counts afresh
+    _bake_through_the_job(mod, "writing the bake failed")
+    assert old.read_text() == '{"earlier": true}'
+
+
 def test_write_failure_leaves_no_half_written_attribute(fresh, mod, monkeypatch):
     """The second of two meshes fails after its attribute was made: the first one's is removed too.
 
