@@ -212,7 +212,7 @@ def plan(context, props, targets) -> TexturePlan:
         start += len(uv_tris)
     uv_all = np.concatenate([m.uv_tris for mt, _ in parts for m in mt])
     size_all = np.concatenate([np.full(sum(len(m.triangles) for m in mt), s) for mt, s in parts])
-    longest = np.max(np.linalg.norm(uv_all - np.roll(uv_all, 1, axis=1), axis=2), axis=1) * size_all
+    longest = lightmap.triangle_texels(uv_all) * size_all
     surface = lightmap.Surface(np.concatenate([m.corners for mt, _ in parts for m in mt]),
                                np.concatenate([m.normals for mt, _ in parts for m in mt]),
                                np.concatenate([m.triangles for mt, _ in parts for m in mt]), longest)

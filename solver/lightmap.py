@@ -19,8 +19,9 @@ Nodes are shared: a node on an edge between two triangles of equal shading norma
 gathered once and serves both, so UV seams get the same value on both sides.
 
 Shapes: ``corners`` (T, 3, 3) metres, ``normals`` (T, 3, 3) unit shading normals at the
-corners, ``triangles`` (T,) index into ``Scene.triangles``, ``texels`` (T,) the longest
-edge of each triangle's UV image in texels. Values are irradiance / pi ("lighting"), (N, 3).
+corners, ``triangles`` (T,) index into ``Scene.triangles``, ``texels`` (T,) each triangle's
+size in texels (``triangle_texels``: the leg of a right isosceles triangle of its UV area, or
+half its longest UV edge for slivers). Values are irradiance / pi ("lighting"), (N, 3).
 """
 from __future__ import annotations
 
@@ -211,6 +212,14 @@ def visible_share(pts: BakePoints, emitters, caster):
         ok[f] = caster.escapes(p[f], np.repeat(d[None], len(f), axis=0), nrm[f])
         seen += ok
     return seen / k
+
+
+def triangle_texels(uv_tris: np.ndarray) -> np.ndarray:
+    """(T,) size of UV triangles (T, 3, 2) in UV units: max(sqrt(2 area), longest edge / 2)."""
+    e1, e2 = uv_tris[:, 1] - uv_tris[:, 0], uv_tris[:, 2] - uv_tris[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    longest = np.max(np.linalg.norm(uv_tris - np.roll(uv_tris, 1, axis=1), axis=2), axis=1)
+    return np.maximum(np.sqrt(2.0 * area), longest / 2.0)
 
 
 def _initial_levels(surface: Surface, coarse: float) -> np.ndarray:

@@ -1,0 +1,111 @@
+"""solver.lightmap: the adaptive quadratic interpolant behind texture bakes (plain Python, no bpy).
+
+The gather is replaced by closed-form fields here, so each test isolates one property: exact
+reproduction of quadratics, few nodes on smooth fields, a jump kept within a texel or two,
+and the noise-free shadow test that drives refinement at shadow boundaries.
+"""
+import importlib.util
+import os
+
+import numpy as np
+
+from solver import BakePoints, Scene, lightmap
+from solver.visibility import RayCaster
+
+_spec = importlib.util.spec_from_file_location(
+    "texels", os.path.join(os.path.dirname(__file__), "..", "..", "operators", "texels.py"))
+texels = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(texels)  # pure numpy; the operators package itself needs bpy
+
+
+def square(size_texels, n=2):
+    """A unit square in z = 0 as 2 n^2 triangles, UV = (x, y); (corners, uv, surface)."""
+    t = np.linspace(0, 1, n + 1)
+    X, Y = np.meshgrid(t, t, indexing="xy")
+    v = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
+    faces = []
+    for j in range(n):
+        for i in range(n):
+            a = j * (n + 1) + i
+            faces += [(a, a + 1, a + n + 2), (a, a + n + 2, a + n + 1)]
+    f = np.array(faces)
+    corners = v[f]
+    uv = corners[:, :, :2]
+    normals = np.tile([0.0, 0.0, 1.0], (len(f), 3, 1))
+    return corners, uv, lightmap.Surface(corners, normals, np.arange(len(f)),
+                                         lightmap.triangle_texels(uv) * size_texels), f
+
+
+def field(fn):
+    calls = []
+
+    def gather(p: BakePoints):
+        calls.append(len(p.positions))
+        return np.repeat(fn(p.positions)[:, None], 3, axis=1)
+
+    return gather, calls
+
+
+def texel_centres(uv, f, size):
+    tri, bary, pix = texels.rasterize(uv, size, size)
+    return tri, bary, pix
+
+
+def test_quadratic_fields_are_reproduced_exactly_with_few_nodes():
+    quad = lambda p: 1.0 + 0.5 * p[:, 0] - 0.3 * p[:, 1] + 0.8 * p[:, 0] * p[:, 1] + 0.4 * p[:, 0] ** 2
+    size = 256
+    corners, uv, surf, f = square(size)
+    gather, calls = field(quad)
+    interp = lightmap.build(surf, gather, tolerance=0.05)
+    tri, bary, _ = texel_centres(uv, f, size)
+    pts = np.einsum("nk,nkc->nc", bary, corners[tri])
+    got = interp.lookup(tri, bary)[:, 0]
+    np.testing.assert_allclose(got, quad(pts), rtol=1e-9)
+    # every node gathered once (shared across sub-triangles and triangles), far fewer than texels
+    assert sum(calls) == interp.stats["nodes"] < 0.03 * size * size
+
+
+def test_a_jump_stays_within_two_texels_and_does_not_ring():
+    size = 128
+    line = 0.37  # a step across the square, not on any sub-triangle edge
+    step = lambda p: np.where(p[:, 0] + 0.3 * p[:, 1] < line + 0.15, 0.2, 1.0)
+    corners, uv, surf, f = square(size)
+    interp = lightmap.build(surf, field(step)[0], tolerance=0.05)
+    tri, bary, _ = texel_centres(uv, f, size)
+    pts = np.einsum("nk,nkc->nc", bary, corners[tri])
+    got = interp.lookup(tri, bary)[:, 0]
+    assert got.min() >= 0.2 - 1e-12 and got.max() <= 1.0 + 1e-12  # no overshoot
+    dist_texels = np.abs(pts[:, 0] + 0.3 * pts[:, 1] - line - 0.15) / np.hypot(1, 0.3) * size
+    wrong = np.abs(got - step(pts)) > 0.01
+    assert dist_texels[wrong].max() <= lightmap.VALUE_FINEST + 1.0
+    assert interp.stats["unresolved"] > 0  # the leaves on the line are read piecewise linearly
+
+
+def test_shadow_share_is_exact_and_drives_refinement_to_the_shadow_edge():
+    """A unit square emitter at z = 2 over a floor, a small occluder at z = 1: the visible share is
+    0 in the umbra, 1 far out, and the sub-triangles crossing the penumbra's edges are split."""
+    emitter = np.array([[-0.5, -0.5, 2.0], [0.5, -0.5, 2.0], [0.5, 0.5, 2.0], [-0.5, 0.5, 2.0]])
+    occ = np.array([[-0.3, -0.3, 1.0], [0.3, -0.3, 1.0], [0.3, 0.3, 1.0], [-0.3, 0.3, 1.0]])
+    floor = np.array([[-2, -2, 0.0], [2, -2, 0.0], [2, 2, 0.0], [-2, 2, 0.0]])
+    v = np.concatenate([floor, occ, emitter])
+    quads = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [8, 11, 10, 9]])
+    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    emit = np.zeros((len(tris), 3))
+    emit[[2, 5]] = 1.0
+    scene = Scene(v, tris, np.full((len(tris), 3), 0.5), emit)
+    caster = RayCaster(v, tris)
+    try:
+        ep = lightmap.emitter_points(scene)
+        assert 16 <= len(ep[0]) <= lightmap.EMITTER_POINTS
+        pts = BakePoints(np.array([[0.0, 0.0, 0.0], [1.9, 1.9, 0.0]]), np.tile([0, 0, 1.0], (2, 1)), np.array([0, 0]))
+        share = lightmap.visible_share(pts, ep, caster)
+        np.testing.assert_array_equal(share, [0.0, 1.0])
+        # the floor triangles only, with a field that knows nothing of the shadow
+        corners = v[tris[[0, 3]]]
+        surf = lightmap.Surface(corners, np.tile([0, 0, 1.0], (2, 3, 1)), np.array([0, 3]), np.full(2, 4 * 256.0))
+        interp = lightmap.build(surf, field(lambda p: np.ones(len(p)))[0], scene, caster, coarse=16)
+    finally:
+        caster.close()
+    assert interp.stats["max_level"] >= 8  # down to about half a texel at the penumbra's edges
+    # only along the shadow's edges: far fewer leaves than a uniform mesh at that depth
+    assert interp.stats["leaves"] < 0.05 * 2 * 4 ** interp.stats["max_level"]
