@@ -7,6 +7,8 @@
 #   make bench-solver  the solver benchmark
 #   make bench         error vs time against Cycles (docs/benchmarks.md); BENCH_ARGS=--quick for a smoke run
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
+#   make texture-reference  the Cycles image-bake reference of the Cornell lightmaps (~1 h of 2 cores)
+#   make bench-texture the 1024^2 Cornell floor lightmap vs Cycles' image bake (docs/benchmarks.md)
 #   make fuzz          the property tests over random scenes with many examples (FUZZ_EXAMPLES)
 
 PYTHON ?= python3.11
@@ -75,3 +77,10 @@ bench: venv
 
 clean:
 	rm -rf dist out tests/.cache
+
+.PHONY: texture-reference bench-texture
+texture-reference: venv
+	$(PY) tests/references/make_texture_reference.py
+
+bench-texture: venv wheels
+	$(PY) tests/benchmarks/bench_texture.py
