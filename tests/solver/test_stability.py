@@ -352,6 +352,20 @@ def test_closed_room_lit_from_outside_stays_dark():
     assert r_in.combined.max() < 1e-6 * r_out.combined.max()
 
 
+def test_dark_room_beside_a_lit_one_stays_dark():
+    """Two closed boxes 1 m apart, a bright lamp in one: every value in the other is exactly 0
+    (no link, cluster or gather may carry light through closed walls)."""
+    b = lit_room(n=2, lamp=1e4)
+    b.box((2, 0, 0), (3, 1, 1), n=2, rho=(0.6,) * 3)
+    s = b.scene()
+    pts = centroid_points(s)
+    dark = pts.positions[:, 0] > 1.5
+    r = bake(s, pts, Settings(**QUICK))
+    print(f"dark room max {r.combined[dark].max():.3g}, lit room min {r.combined[~dark].min():.3g}")
+    assert r.combined[~dark].min() > 0
+    assert r.combined[dark].max() == 0
+
+
 # -- degenerate geometry -------------------------------------------------------------------------
 
 def _compare_floor(floor_polys, xy, ref, tol, what):
