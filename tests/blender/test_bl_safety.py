@@ -351,6 +351,23 @@ def test_rebake_after_reload_is_bit_identical(fresh, tmp_path):
         np.testing.assert_array_equal(colors(bpy.data.objects[name]), c, err_msg=name)
 
 
+def test_extreme_lamp_strengths_are_written_without_loss(fresh):
+    """Lamps of strength 1e-6 and 1e6 write the values of strength 1 scaled by 1e-6 and 1e6, to
+    float32 rounding (rtol 1e-6; the attribute is FLOAT_COLOR): no clamp, banding or lost range
+    between the solver and the attribute."""
+    floor, lamp = lamp_over_floor()
+    configure(selection="ALL")
+    strength = bpy.data.materials["glow"].node_tree.nodes["Principled BSDF"].inputs["Emission Strength"]
+    baked = {}
+    for k in (1.0, 1e-6, 1e6):
+        strength.default_value = 5.0 * k
+        assert bpy.ops.radiosity.bake() == {"FINISHED"}
+        baked[k] = colors(floor)[:, :3].astype(np.float64)
+    assert baked[1.0].min() > 0
+    for k in (1e-6, 1e6):
+        np.testing.assert_allclose(baked[k], baked[1.0] * k, rtol=1e-6)
+
+
 # -- bad input -----------------------------------------------------------------------------------
 
 def test_nan_vertices_are_left_out_with_a_warning_naming_the_object(fresh):
