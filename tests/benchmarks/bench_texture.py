@@ -6,7 +6,8 @@ image bake at equal error. Run with the venv's python (make bench-texture):
 Both bake the floor of tests/scenes/cornell.py through the UVs of the stored Cycles reference
 (tests/data/texture/cornell_texture_256.npz, made by tests/references/make_texture_reference.py),
 COMBINED, margin 0. Errors are measured against that 256^2 reference on the floor's covered
-texels brighter than 5 % of the mean, the reference's own noise subtracted in quadrature:
+texels brighter than 5 % of the mean, relative to our value, the reference's own noise
+subtracted in quadrature:
 
 * ours: the 1024^2 lightmap box-averaged 4 x 4 down to 256^2 (a 256^2 texel's box is exactly the
   16 texels' boxes) against the reference;
@@ -35,6 +36,7 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 
 import ext  # noqa: E402
+from tests.scenes import cornell_uv  # noqa: E402
 
 REF = os.path.join(ROOT, "tests", "data", "texture", "cornell_texture_256.npz")
 
@@ -45,13 +47,7 @@ def pool(img, k):
 
 
 def rel_rms(ours, ref, noise, mask):
-    """(raw, reference noise, corrected) relative RMS over mask and texels > 5 % of the mean."""
-    lum = ref.mean(axis=2)
-    m = mask & (lum > 0.05 * lum[mask].mean())
-    d = (ours[m] - ref[m]) / ref[m]
-    n = noise[m] / ref[m]
-    raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(n ** 2))
-    return raw, sig, math.sqrt(max(raw ** 2 - sig ** 2, 0.0))
+    return cornell_uv.lightmap_error(ours, ref, noise, mask)[:3]
 
 
 def setup(ref):

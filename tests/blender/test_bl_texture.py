@@ -265,20 +265,15 @@ def test_cli_texture_flags_write_files(fresh, mod, tmp_path, capsys):
     assert handler(["--target", "texture", "--margin", "99"]) == 1
 
 
-def _rel(ours, ref, mask):
-    m = mask & (ref.mean(axis=2) > 0.05 * ref.mean(axis=2)[mask].mean())
-    return (ours[m] - ref[m]) / np.maximum(ref[m], 1e-9)
-
-
 def test_cornell_lightmaps_agree_with_a_cycles_image_bake(fresh):
     """256^2 per object vs a Cycles image bake (tests/references/make_texture_reference.py).
 
     The reference is the mean of two Cycles bakes with different seeds; half their difference has
     the same per-texel noise as the mean, and that noise is subtracted in quadrature:
     rms(ours - ref)^2 = err^2 + noise^2. Texels darker than 5 % of the object's mean
-    (the floor under the blocks) are left out of the relative measure."""
-    from tests.scenes import cornell
+    (the floor under the blocks) are left out of the relative measure (lightmap_error)."""
     from tests.scenes.cornell_bpy import build_cornell
+    from tests.scenes.cornell_uv import lightmap_error
 
     ref = np.load(CORNELL_REF)
     params = json.loads(str(ref["params"]))
@@ -292,20 +287,15 @@ def test_cornell_lightmaps_agree_with_a_cycles_image_bake(fresh):
     configure(target="TEXTURE", quantity="COMBINED", texture_size=int(ref["size"]), texture_margin=0,
               use_importance=False, error_threshold=0.05, max_elements=500_000, time_limit=0.0)
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    lines, errs, all_d, all_n = [], {}, [], []
+    lines, sums = [], np.zeros(3)
     for n in names:
         ours = pixels(bpy.data.images[f"{n}_Radiosity"])
         mask = ref[f"{n}_mask"] & (ours[..., 3] == 1)
-        d = _rel(ours[..., :3], ref[f"{n}_combined"], mask)
-        noise = _rel(ref[f"{n}_combined"] + ref[f"{n}_noise"], ref[f"{n}_combined"], mask)
-        raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(noise ** 2))
-        errs[n] = math.sqrt(max(raw ** 2 - sig ** 2, 0.0))
-        all_d.append(d.ravel())
-        all_n.append(noise.ravel())
-        lines.append(f"{n}: raw {raw * 100:.2f} %, ref noise {sig * 100:.2f} %, corrected {errs[n] * 100:.2f} %, "
-                     f"bias {d.mean() * 100:+.2f} %")
-    d, nz = np.concatenate(all_d), np.concatenate(all_n)
-    raw, sig = math.sqrt(np.mean(d ** 2)), math.sqrt(np.mean(nz ** 2))
+        raw, sig, err, count = lightmap_error(ours[..., :3], ref[f"{n}_combined"], ref[f"{n}_noise"], mask)
+        sums += np.array([raw ** 2, sig ** 2, 1.0]) * count
+        lines.append(f"{n}: raw {raw * 100:.2f} %, ref noise {sig * 100:.2f} %, corrected {err * 100:.2f} % "
+                     f"({count} values)")
+    raw, sig = math.sqrt(sums[0] / sums[2]), math.sqrt(sums[1] / sums[2])
     total = math.sqrt(max(raw ** 2 - sig ** 2, 0.0))
     rep = json.loads(bpy.context.scene.radiosity.last_report)
     print(f"Cornell 256^2 vs Cycles {params['samples']} spp: raw {raw * 100:.2f} %, reference noise "

@@ -1,6 +1,6 @@
 """Cycles image-bake reference of the Cornell box lightmaps (run with the bpy venv python).
 
-    python tests/references/make_texture_reference.py                 # 2 x 256 spp, seeds 11 and 12
+    python tests/references/make_texture_reference.py                 # 2 x 128 spp, seeds 11 and 12
     python tests/references/make_texture_reference.py --samples 16 --out /tmp/t.npz
 
 The Cornell box of tests/scenes/cornell.py with the lightmap UVs of tests/scenes/cornell_uv.py
@@ -11,7 +11,7 @@ indirect, margin 0), with adaptive sampling and denoising off, clamps off and 64
 different seeds (``--seed``, ``--seed2``): the reference is their mean, and half their
 difference has the same per-texel noise as that mean, so the reference states its own noise.
 A 16k-sample image bake of 7 x 256^2 texels would take about 7 hours of both cores here
-(~2e5 samples/s), and the cores are shared; hence the default of 2 x 256 samples.
+(~2e5 samples/s), and the cores are shared; hence the default of 2 x 128 samples.
 
 Stores: object_names (K,), size, for each object ``<name>_combined`` (H, W, 3) the mean and
 ``<name>_noise`` (H, W, 3) half the difference, float32 (row y = image row from the bottom, as
@@ -99,7 +99,7 @@ def rel_rms(a, b, mask):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--samples", type=int, default=256, help="per bake; the reference has twice as many")
+    ap.add_argument("--samples", type=int, default=128, help="per bake; the reference has twice as many")
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--seed2", type=int, default=12)
     ap.add_argument("--out", default=DEFAULT_OUT)

@@ -4,8 +4,12 @@ Every wall is one grid, so its UVs are the grid's own parameters and fill the un
 A block has five face grids of (n+1)^2 vertices each; face f goes to cell (f % 3, f // 3)
 of a 3 x 2 atlas, inset by ``PAD`` of the cell's side so islands never touch. The faces'
 vertices are not shared, so one UV per vertex is a valid per-corner layout.
+
+``lightmap_error`` is the measure the lightmap test and benchmark compare with Cycles by.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -40,3 +44,18 @@ def apply(objects: dict, grid: int, name: str = "UVMap"):
         layer.data.foreach_set("uv", uv[corner_vert].astype(np.float32).ravel())
         out[key] = uv[corner_vert]
     return out
+
+
+def lightmap_error(ours, ref, noise, mask):
+    """(raw, reference noise, noise-corrected) relative RMS of ours (H, W, 3) against ref, and count.
+
+    Relative to our value (free of Cycles' noise, so dividing by it adds no bias), over the
+    texels of mask brighter than 5 % of the reference's mean in ours or the reference (the
+    floor under the blocks is black in both). noise: (H, W, 3) with the same noise as ref (half
+    the difference of its two seeds), subtracted in quadrature: raw^2 = error^2 + noise^2."""
+    floor = 0.05 * ref[mask].mean()
+    m = mask & (np.maximum(ours.mean(axis=2), ref.mean(axis=2)) > floor)
+    den = np.maximum(ours[m], floor)
+    raw = math.sqrt(np.mean(((ours[m] - ref[m]) / den) ** 2))
+    sig = math.sqrt(np.mean((noise[m] / den) ** 2))
+    return raw, sig, math.sqrt(max(raw ** 2 - sig ** 2, 0.0)), int(m.sum())
