@@ -66,7 +66,7 @@ class Solution:
     def evaluate(self, points: BakePoints, on_event=None, cancel=None):
         rep = Reporter(on_event, cancel)
         report = RunReport(self.settings)
-        points, broken = _clean_points(points, self.v, rep)
+        points, broken = _clean_points(points, self.v, rep, self.tris_all, self.to_kept >= 0)
         caster = RayCaster(self.v, self.tris_all[self.to_kept >= 0], self.settings.threads)
         try:
             rng = np.random.default_rng(self.settings.seed + 1)
@@ -141,6 +141,13 @@ def _clean_scene(scene: Scene, rep: Reporter):
     usable = finite & (area > (1e-14 * extent) ** 2) & (area > 0)
     if (finite & ~usable).any():
         rep.warn("export", f"{int((finite & ~usable).sum())} zero-area triangles take no part in transport")
+    # a face given twice (same corners, either winding) is one surface: light it once, or the room
+    # sees it twice; the brightest copy stays, points on the others bake on it (_clean_points)
+    twin = _twins(v, tris, usable, prefer=emit.sum(axis=1))
+    copies = np.flatnonzero(usable & (twin != np.arange(len(tris))))
+    if len(copies):
+        usable[copies] = False
+        rep.warn("export", f"{len(copies)} duplicate triangles (the same corners as another) lit once")
     if (rho >= 1).any():
         rep.warn("export", f"reflectance >= 1 on {int((rho >= 1).any(1).sum())} triangles clamped to {MAX_REFLECTANCE}")
     if (rho < 0).any() or (emit < 0).any():
@@ -151,11 +158,46 @@ def _clean_scene(scene: Scene, rep: Reporter):
     return v, tris, rho, emit, usable
 
 
-def _clean_points(points: BakePoints, v: np.ndarray, rep: Reporter):
-    """Bake points with a NaN/inf position or normal are not gathered; (clean points, broken mask)."""
+def _twins(v, tris, usable, extra=None, prefer=None):
+    """(T,) for each usable (and ``extra``) triangle the usable one with the same corners (in any
+    order, to 1e-9 of the usable geometry's extent) that stands for them all: the highest
+    ``prefer``, then the first; -1 where there is none."""
+    twin = np.full(len(tris), -1)
+    ids = np.flatnonzero(usable if extra is None else usable | extra)
+    if not len(ids) or not usable.any():
+        return twin
+    extent = max(float(np.linalg.norm(np.ptp(v[tris[usable]].reshape(-1, 3), axis=0))), 1e-300)
+    r = np.round(v[tris[ids]] / extent * 1e9).astype(np.int64)
+    order = np.lexsort((r[:, :, 2], r[:, :, 1], r[:, :, 0]), axis=-1)
+    key = r[np.arange(len(ids))[:, None], order].reshape(-1, 9)
+    inv = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
+    u = usable[ids]
+    u_ids, u_inv = ids[u], inv[u]
+    p = np.zeros(len(u_ids)) if prefer is None else np.asarray(prefer, dtype=np.float64)[u_ids]
+    o = np.lexsort((u_ids, -p, u_inv))  # by group, then the highest prefer, then the first
+    g = u_inv[o]
+    lead = np.concatenate([[True], g[1:] != g[:-1]])
+    first = np.full(inv.max() + 1, -1)
+    first[g[lead]] = u_ids[o][lead]
+    twin[ids] = first[inv]
+    return twin
+
+
+def _clean_points(points: BakePoints, v: np.ndarray, rep: Reporter, tris=None, usable=None):
+    """Bake points with a NaN/inf position or normal are not gathered; points on a duplicate
+    triangle bake on the one it copies. Returns (clean points, broken mask)."""
     pos = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
     broken = ~(np.isfinite(pos).all(axis=1) & np.isfinite(nrm).all(axis=1))
+    if tris is not None and len(tris):
+        on = np.asarray(points.triangles, dtype=np.int64)
+        twin = _twins(v, tris, usable, np.isfinite(v[tris]).all(axis=(1, 2)) & ~usable)
+        moved = (on >= 0) & (on < len(tris))
+        moved[moved] = twin[on[moved]] >= 0
+        if moved.any():
+            on = on.copy()
+            on[moved] = twin[on[moved]]
+            points = BakePoints(points.positions, points.normals, on)
     if not broken.any():
         return points, broken
     rep.warn("export", f"{int(broken.sum())} bake points with NaN/inf position or normal baked as 0")
@@ -183,7 +225,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     _validate_settings(settings, scene, points)
     rep.status("export", "checking the scene", 0.0)
     v, tris_all, rho_all, emit_all, usable = _clean_scene(scene, rep)
-    points, broken = _clean_points(points, v, rep)
+    points, broken = _clean_points(points, v, rep, tris_all, usable)
     env = np.maximum(np.nan_to_num(np.asarray(scene.environment, dtype=np.float64)), 0.0)
     emits, lights = _emits(emit_all, usable, scene.lights, env)
     if not emits:

@@ -409,15 +409,49 @@ def test_faces_of_area_1e12(plain_floor):
     assert rel.max() < 0.05
 
 
-@pytest.mark.xfail(strict=False, reason="measured: the copy 5 to 9 % darker than the plain floor "
-                   "(max -8.9 %, mean -7.3 %): the room's interreflection drops when the floor is there "
-                   "twice (solver core; cause not isolated)")
 def test_duplicate_faces(plain_floor):
-    """The floor quad twice, with identical vertices: both copies bake like the plain floor within
-    3 % (twice the 1.3 % per-point spread of bakes with different seeds)."""
-    s, ft = room_floor_scene(FLOOR + FLOOR)
-    for copy in (ft[:2], ft[2:]):
+    """The floor quad twice with identical corners, and a third time with its winding reversed: one
+    surface, lit once (a warning says so; lit twice, the room saw the floor twice and the floor came
+    out 7 % darker). Points on every copy bake like the plain floor within 3 % (twice the 1.3 %
+    per-point spread of bakes with different seeds)."""
+    c = FLOOR[0]
+    flipped = [[c[0], c[3], c[2], c[1]]]  # reversed winding, same diagonal: the same two triangles
+    s, ft = room_floor_scene(FLOOR + FLOOR + flipped)
+    events = []
+    bake(s, floor_points(GRID_XY[:1], tri=int(ft[0])), Settings(**QUICK), on_event=events.append)
+    assert any(e.kind == "WARN" and "4 duplicate triangles" in e.message for e in events)
+    for copy in (ft[:2], ft[2:4]):
         _compare_floor_scene(s, copy, GRID_XY, plain_floor["grid"], 0.03, f"duplicate floor {copy}")
+    flip = probe(s, GRID_XY, ft[4:])[1]  # the reversed copy's front faces down: it bakes the floor's
+    assert np.all(np.isfinite(flip.combined))  # underside, which sees nothing but the copies' backs
+
+
+def test_lamp_coinciding_with_a_wall_face_is_kept():
+    """A lamp given as a copy of one ceiling quad (the same corners): of the two, the one that emits
+    stands for the surface, so the room bakes as when that quad itself is the lamp, within 3 %
+    (twice the per-point spread of bakes with different seeds)."""
+    def room(copy):
+        b = Builder().box((0, 0, 0), (1, 1, 1), n=2, rho=(0.6,) * 3)
+        if copy:  # the ceiling (second face of the box, quads 4-7): its first quad again, emitting
+            verts = np.concatenate(b.verts)
+            b.verts.append(verts[b.faces[1][0]])
+            b.faces.append(np.arange(4)[None] + b.count)
+            b.count += 4
+            b.rho.append((0.0,) * 3)
+            b.emit.append((5.0,) * 3)
+        else:
+            b.rho[4], b.emit[4] = (0.0,) * 3, (5.0,) * 3
+        return b.scene()
+
+    s, ref = room(True), room(False)
+    events = []
+    pts = centroid_points(ref)  # the same points: the copy's triangles come last
+    got = bake(s, pts, Settings(**QUICK), on_event=events.append).combined
+    assert any(e.kind == "WARN" and "2 duplicate triangles" in e.message for e in events)
+    want = bake(ref, pts, Settings(**QUICK)).combined
+    rel = np.abs(got / want - 1).max()
+    print(f"lamp as a copy of a ceiling quad: max {rel:.4f}")
+    assert rel < 0.03
 
 
 def test_zero_area_faces(plain_floor):
