@@ -2,9 +2,11 @@
 image bake at equal error. Run with the venv's python (make bench-texture):
 
     .venv/bin/python tests/benchmarks/bench_texture.py [--size 1024] [--error 0.05] [--cycles-samples 8 32]
+        [--save bakes.npz | --load bakes.npz]     # keep the bakes / only measure stored ones
 
-Both bake the floor of tests/scenes/cornell.py through the UVs of the stored Cycles reference
-(tests/data/texture/cornell_texture_256.npz, made by tests/references/make_texture_reference.py),
+Both bake the floor of tests/scenes/cornell.py through the UVs of tests/scenes/cornell_uv.py (those
+of the stored Cycles reference tests/data/texture/cornell_texture_256.npz, made by
+tests/references/make_texture_reference.py),
 COMBINED, margin 0. Errors are measured against that 256^2 reference on the floor's covered
 texels brighter than 5 % of the mean, relative to our value, the reference's own noise
 subtracted in quadrature:
@@ -50,16 +52,15 @@ def rel_rms(ours, ref, noise, mask):
     return cornell_uv.lightmap_error(ours, ref, noise, mask)[:3]
 
 
-def setup(ref):
+def setup():
     import bpy
 
+    from tests.scenes import cornell
     from tests.scenes.cornell_bpy import build_cornell
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     objs = build_cornell(bpy.context.scene)
-    me = objs["floor"].data
-    layer = me.uv_layers.new(name="UVMap")
-    layer.data.foreach_set("uv", ref["floor_uv"].ravel())
+    cornell_uv.apply({"floor": objs["floor"]}, cornell.GRID)
     for o in bpy.context.view_layer.objects:
         o.select_set(o == objs["floor"])
     bpy.context.view_layer.objects.active = objs["floor"]
@@ -73,11 +74,11 @@ def pixels(img):
     return px.reshape(h, w, 4)
 
 
-def ours(ref, size, error):
+def ours(size, error):
     import addon_utils
     import bpy
 
-    setup(ref)
+    setup()
     addon_utils.enable(ext.ADDON_MODULE, default_set=True)
     s = bpy.context.scene.radiosity
     s.target, s.quantity, s.texture_size, s.texture_margin = "TEXTURE", "COMBINED", size, 0
@@ -89,12 +90,12 @@ def ours(ref, size, error):
     return pixels(bpy.data.images["floor_Radiosity"]), seconds, rep
 
 
-def cycles(ref, size, samples, seed=5):
+def cycles(size, samples, seed=5):
     import bpy
 
     from tests.scenes.cornell_bpy import configure_cycles_reference
 
-    objs = setup(ref)
+    objs = setup()
     scene = bpy.context.scene
     configure_cycles_reference(scene, samples, seed)
     mat = objs["floor"].data.materials[0].copy()
@@ -117,37 +118,29 @@ def main(argv=None):
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--error", type=float, default=0.05, help="our error threshold")
     ap.add_argument("--cycles-samples", type=int, nargs="+", default=[8, 32])
+    ap.add_argument("--save", help="keep the bakes (images, seconds) in this .npz")
+    ap.add_argument("--load", help="measure the bakes stored by --save instead of baking")
     args = ap.parse_args(argv)
+    bakes = dict(np.load(args.load, allow_pickle=False)) if args.load else run_bakes(args)
+    if args.save:
+        np.savez_compressed(args.save, **bakes)
     ref = np.load(REF)
     params = json.loads(str(ref["params"]))
-    k = args.size // int(ref["size"])
+    size = int(bakes["size"])
+    k = size // int(ref["size"])
     mask = ref["floor_mask"]
     r, noise = ref["floor_combined"], ref["floor_noise"]
-
-    user = tempfile.mkdtemp(prefix="radiosity-bench-")
-    os.environ.update({key: v for key, v in ext.sandbox_env(user).items() if key in ("HOME", "BLENDER_USER_RESOURCES")})
-    import bpy
-
-    dist = tempfile.mkdtemp(prefix="radiosity-dist-")
-    try:
-        bpy.ops.extensions.package_install_files(filepath=ext.zip_for_platform(ext.build(dist)), repo="user_default",
-                                                 enable_on_install=True)
-        img, t_ours, rep = ours(ref, args.size, args.error)
-        raw, sig, err = rel_rms(pool(img[..., :3], k), r, noise, mask)
-        print(f"ours {args.size}^2: {t_ours:.1f} s, error {err * 100:.2f} % (raw {raw * 100:.2f} %, reference noise "
-              f"{sig * 100:.2f} %), {rep.get('texture')}", flush=True)
-        runs = []
-        for n in args.cycles_samples:
-            cimg, t = cycles(ref, args.size, n)
-            craw, _, _ = rel_rms(pool(cimg[..., :3], k), r, noise, mask)
-            # pooled k^2 texels = k^2 n samples a reference texel; its noise vs the model's
-            predicted = math.sqrt(sig ** 2 * params["samples"] / (k * k * n) + sig ** 2)
-            runs.append((n, t))
-            print(f"cycles {args.size}^2 at {n} spp: {t:.1f} s; pooled vs reference {craw * 100:.2f} % "
-                  f"(noise model predicts {predicted * 100:.2f} %)", flush=True)
-    finally:
-        shutil.rmtree(user, True)
-        shutil.rmtree(dist, True)
+    t_ours = float(bakes["ours_seconds"])
+    raw, sig, err = rel_rms(pool(bakes["ours"][..., :3], k), r, noise, mask)
+    print(f"ours {size}^2: {t_ours:.1f} s, error {err * 100:.2f} % (raw {raw * 100:.2f} %, reference noise "
+          f"{sig * 100:.2f} %), {str(bakes['ours_report'])}", flush=True)
+    runs = []
+    for n, t in zip(bakes["cycles_samples"], bakes["cycles_seconds"]):
+        craw, _, _ = rel_rms(pool(bakes[f"cycles_{n}"][..., :3], k), r, noise, mask)
+        predicted = math.sqrt(sig ** 2 * params["samples"] / (k * k * n) + sig ** 2)
+        runs.append((int(n), float(t)))
+        print(f"cycles {size}^2 at {n} spp: {t:.1f} s; pooled to {int(ref['size'])}^2 vs reference "
+              f"{craw * 100:.2f} % (the noise model predicts {predicted * 100:.2f} %)", flush=True)
     ns, ts = np.array([x[0] for x in runs], float), np.array([x[1] for x in runs])
     slope, icpt = np.polyfit(ns, ts, 1) if len(ns) > 1 else (ts[0] / ns[0], 0.0)
     n_eq = params["samples"] * (sig / max(err, 1e-9)) ** 2
@@ -155,14 +148,42 @@ def main(argv=None):
     print()
     print("| what | error vs Cycles ref. | seconds | ratio |")
     print("|---|---|---|---|")
-    print(f"| ours, {args.size}² floor lightmap (error threshold {args.error}, importance off) | "
+    print(f"| ours, {size}² floor lightmap (error threshold {float(bakes['error'])}, importance off) | "
           f"{err * 100:.2f} % | {t_ours:.0f} | 1 |")
     for n, t in runs:
         e = sig * math.sqrt(params["samples"] / n)
-        print(f"| Cycles image bake {args.size}², {n} spp (measured) | {e * 100:.1f} % per texel | {t:.0f} | "
+        print(f"| Cycles image bake {size}², {n} spp (measured) | {e * 100:.1f} % per texel | {t:.0f} | "
               f"{t / t_ours:.2f} |")
-    print(f"| Cycles image bake {args.size}² at equal error: {n_eq:.0f} spp (fit t = {icpt:.1f} + {slope:.3f} N) | "
+    print(f"| Cycles image bake {size}² at equal error: {n_eq:.0f} spp (fit t = {icpt:.1f} + {slope:.3f} N) | "
           f"{err * 100:.2f} % per texel | {t_eq:.0f} | {t_eq / t_ours:.1f} |")
+
+
+def run_bakes(args) -> dict:
+    """Our bake and Cycles' at each sample count, in a sandboxed Blender user directory."""
+    user = tempfile.mkdtemp(prefix="radiosity-bench-")
+    os.environ.update({key: v for key, v in ext.sandbox_env(user).items() if key in ("HOME", "BLENDER_USER_RESOURCES")})
+    import bpy
+
+    dist = tempfile.mkdtemp(prefix="radiosity-dist-")
+    out = {"size": np.array(args.size), "error": np.array(args.error),
+           "cycles_samples": np.array(args.cycles_samples)}
+    try:
+        bpy.ops.extensions.package_install_files(filepath=ext.zip_for_platform(ext.build(dist)), repo="user_default",
+                                                 enable_on_install=True)
+        img, t, rep = ours(args.size, args.error)
+        out.update(ours=img, ours_seconds=np.array(t), ours_report=np.array(json.dumps(rep.get("texture"))))
+        print(f"ours {args.size}^2: {t:.1f} s {rep.get('texture')}", flush=True)
+        secs = []
+        for n in args.cycles_samples:
+            cimg, t = cycles(args.size, n)
+            out[f"cycles_{n}"] = cimg
+            secs.append(t)
+            print(f"cycles {args.size}^2 at {n} spp: {t:.1f} s", flush=True)
+        out["cycles_seconds"] = np.array(secs)
+    finally:
+        shutil.rmtree(user, True)
+        shutil.rmtree(dist, True)
+    return out
 
 
 if __name__ == "__main__":
