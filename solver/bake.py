@@ -11,6 +11,7 @@ from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric
+from .cluster import build_clusters, enclosed_patches
 from .linking import initial_links, link_errors, refine
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
@@ -24,10 +25,12 @@ MAX_ROUNDS = 12
 # Refinement converges roughly geometrically (factor r ~ 0.75 per round on the Cornell box), so
 # the error left after a round that changed the solution by d is about d r / (1 - r) = 3 d.
 CHANGE_TO_ERROR = 3.0
-EXHAUSTED = 1.15  # a round adding fewer leaves than this factor ends refinement
-MIN_GROWTH = 1.2  # a round must add this factor of leaves before its change counts as converged
+REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
+MIN_GROWTH = 1.2  # a round must grow leaves + links by this factor before its change counts
 ESCAPE_RAYS = 16
-CLOSURE_LIMIT = 1.25  # most a row of form factors is scaled up by
+CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
+CLOSURE_ITERATIONS = 60
+CLOSURE_TOLERANCE = 1e-7
 
 
 @dataclass
@@ -80,16 +83,24 @@ class Solution:
 
 
 def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
-    """(n,) factor on each leaf patch's reflectance that makes its form factors sum to 1 - escape.
+    """(n,) symmetric scaling d of the transport, S -> D S D, so that each leaf patch's form
+    factors sum to 1 - (its escaping fraction).
 
-    Quadrature and visibility sampling leave row sums a little off; at rho = 0.999 an
-    excess of 1e-3 would double B. Scaling the diagonal of the symmetric system (not
-    the links) keeps it symmetric and guarantees rho * sum(F) < 1.
+    Quadrature, visibility sampling and the cluster formula leave row sums a little off; at
+    rho = 0.999 an excess of 1e-3 would double B. Scaling both sides of every link keeps the
+    operator symmetric (so the solve stays SPD and exactly adjoint) and, because its columns
+    then close too, conserves energy: a closed box holds emitted / (1 - rho) exactly
+    (symmetric Sinkhorn-Knopp iteration).
     """
-    rows = t.push(t.gather(np.ones(t.n)))
     target = np.clip(1.0 - escape, 0.0, 1.0)
-    ratio = np.where(rows > 1e-12, target / np.maximum(rows, 1e-12), 1.0)
-    return np.clip(ratio, 0.0, CLOSURE_LIMIT)
+    d = np.ones(t.n)
+    for _ in range(CLOSURE_ITERATIONS):
+        rows = d * t.push(t.gather(d))
+        ratio = np.where(rows > 1e-12, target / np.maximum(rows, 1e-12), 1.0)
+        d = np.clip(d * np.sqrt(ratio), 0.0, CLOSURE_LIMIT)
+        if np.abs(ratio - 1).max() < CLOSURE_TOLERANCE:
+            break
+    return d
 
 
 def _unit_bary(b):
@@ -294,8 +305,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         rep.status("direct", "first shot from lights and world", 0.05)
         direct = element_direct(np.arange(len(h)))
         escape = element_escape(np.arange(len(h)))
-        rep.status("link", f"linking {h.n_roots} input faces", 0.1)
-        links = initial_links(h, caster, rng, rep,
+        rep.status("link", f"clustering and linking {h.n_roots} input faces", 0.1)
+        clusters = build_clusters(h, enclosed_patches(h, caster, rng))
+        links = initial_links(h, clusters, caster, rng, rep,
                               lambda f: rep.progress("link", 0.1 + 0.2 * f))
         report.add_stage("link")
 
@@ -314,15 +326,15 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
 
         b_node_prev = None
         eps = None
-        leaves_before = 0
+        work_before = 0
         budget_hit = False
         for rnd in range(MAX_ROUNDS + 1):
-            t = Transport(h, links)
+            t = Transport(h, links, clusters)
             leaves = t.leaves
             root = h.root[leaves]
             rho = np.repeat(rho_c[root], 2, axis=0)
             emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
-            rho = rho * _closure(t, escape[leaves].reshape(-1))[:, None]
+            t.scale = _closure(t, escape[leaves].reshape(-1))
             b, stats_b = solve_radiosity(t, rho, emitted, check=rep.check)
             if hits is not None:
                 pos = np.full(len(h), -1)
@@ -338,10 +350,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 stats_p = []
                 resp_rb = resp_epsi = float((psi * b).sum(axis=0).mean())
             response = max(resp_rb, 1e-300)
-            rho_node = np.repeat(rho_c[h.root], 2, axis=0)
+            rho_node = t.from_roots(np.repeat(rho_c, 2, axis=0))
             b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
             psi_node = np.stack([t.pull_sum(psi[:, c]) for c in range(channels)], 1) / t.area_node[:, None]
-            err = link_errors(links, rho_node, psi_node, b_node)
+            err = link_errors(links, t.pi, t.pj, rho_node, psi_node, b_node)
             bound = float(err.sum() / response)
             # a-posteriori estimate: how much the last refinement moved the importance-weighted
             # solution (new leaves compare with the parent they were split from)
@@ -358,7 +370,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                     seen = seen * (psi > 0)
                 change = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
                 est = CHANGE_TO_ERROR * change
-            b_node_prev = b_node
+            b_node_prev = b_node[:t.n_elem]
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
                              response_epsi=resp_epsi,
@@ -366,13 +378,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                              residual=max([s[1] for s in stats_b + stats_p], default=0.0))
             rep.progress("refine", 0.3 + 0.4 * min(1.0, rnd / MAX_ROUNDS),
                          f"round {rnd}: {len(h)} elements, {len(links)} links, est. error {est:.3g}")
-            grew = len(leaves) / max(leaves_before, 1)
-            leaves_before = len(leaves)
+            # refinement adds leaves (element splits) and links (cluster and element splits)
+            work = len(leaves) + len(links)
+            grew = work / max(work_before, 1)
+            work_before = work
             # the change estimate means something only after a round that refined enough
             if (rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold) or rnd == MAX_ROUNDS:
-                break
-            if rnd > 1 and grew < EXHAUSTED:
-                report.stop_reason = "refinement exhausted (depth limit)"
                 break
             if settings.time_limit and time.perf_counter() - t0 > settings.time_limit:
                 report.stop_reason = "time limit"
@@ -380,8 +391,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if len(links) == 0:  # nothing exchanges light: no refinement to do
                 report.stop_reason = "no links to refine"
                 break
-            # a falling threshold: first the worst 1 % of the links, then 4x lower each round
-            eps = np.percentile(err, 99) if eps is None else eps / 4
+            # a falling threshold: 4x lower each round, and at least the worst fifth of the links
+            # (cluster links split into few, so rounds must refine enough to be worth a solve)
+            top = np.percentile(err, 100 * (1 - REFINE_SHARE))
+            eps = top if eps is None else min(eps / 4, top)
             chosen = np.flatnonzero((err > eps) & (err > 0))
             room = int(settings.max_elements) - len(h)
             if room < 4:
@@ -396,8 +409,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 keep = rank[np.searchsorted(uniq, big)] < room // 4
                 chosen = chosen[keep[:len(chosen)] & keep[len(chosen):]]
                 budget_hit = True
-            new, keep, fresh = refine(h, links, chosen, caster, rng, total_area, rep)
-            if len(fresh) == 0:
+            new, keep, fresh = refine(h, clusters, links, chosen, caster, rng, total_area, rep)
+            if keep.all():
                 report.stop_reason = "converged at minimum element size"
                 break
             links = links.take(keep)

@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cluster import VIS_RAYS as CLUSTER_RAYS
+from .cluster import Clusters, approximate, end_size, sample_ends
 from .formfactor import point_polygon
-from .hierarchy import QUAD_BARY, Hierarchy
+from .hierarchy import QUAD_BARY, Hierarchy, sample_triangles
 
 PAIR_CHUNK = 1 << 15
 VIS_RAYS = 4
@@ -53,26 +55,35 @@ def straddles(h: Hierarchy, e, plane_of):
     return ((d > tol).any(axis=1)) & ((d < -tol).any(axis=1))
 
 
-def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
+def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
+    """Links between element patches (i, si) and (j, sj): exact contour over the larger,
+    4-point quadrature over the smaller, shadow rays. Pairs whose requested sides do not
+    face each other are dropped (another side pair carries their exchange)."""
     swap = h.area[i] > h.area[j]  # integrate over the smaller element, exactly over the larger
     a = np.where(swap, j, i)
     b = np.where(swap, i, j)
+    side_a = np.where(swap, sj, si).astype(np.int8)
+    side_b = np.where(swap, si, sj).astype(np.int8)
     ca, cb = h.centroid[a], h.centroid[b]
     na, nb = h.normal[a], h.normal[b]
-    sa = np.where(np.einsum("nc,nc->n", cb - ca, na) >= 0, 1.0, -1.0)
-    sb = np.where(np.einsum("nc,nc->n", ca - cb, nb) >= 0, 1.0, -1.0)
-    tb = h.tri[b]
+    sa = 1.0 - 2.0 * side_a
+    sb = 1.0 - 2.0 * side_b
+    # an element across the other's plane sends to (or sees) both of its sides: its
+    # quadrature points are masked to the requested side and the link is flagged
+    across = straddles(h, b, a) | straddles(h, a, b)
+    facing = ((np.einsum("nc,nc->n", cb - ca, na) * sa >= 0) & (np.einsum("nc,nc->n", ca - cb, nb) * sb >= 0))
     # coplanar pairs exchange nothing (both planar, same plane)
     size = np.maximum(h.size[a], h.size[b])
+    tb = h.tri[b]
     off_plane = np.abs(np.einsum("nkc,nc->nk", tb - ca[:, None], na)).max(axis=1)
-    live = off_plane > 1e-9 * size
+    live = (off_plane > 1e-9 * size) & (facing | across)
     n = len(a)
     q = len(QUAD_BARY)
     xq = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[a])
     side_na = na * sa[:, None]
     # far pairs: the centre point alone (1-point rule, error ~ (size/distance)^2)
     ratio = size / np.maximum(np.linalg.norm(cb - ca, axis=1), 1e-300)
-    far = ratio < FAR
+    far = (ratio < FAR) & ~across
     f_mean = np.zeros(n)
     dg0 = np.zeros(n)
     fi = np.flatnonzero(far & live)
@@ -84,6 +95,9 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     if len(ni):
         f = point_polygon(xq[ni].reshape(-1, 3), np.repeat(side_na[ni], q, axis=0),
                           np.repeat(tb[ni], q, axis=0)).reshape(-1, q)
+        # only points of a on b's requested side receive from that side
+        on_side = np.einsum("nqc,nc->nq", xq[ni] - cb[ni, None], nb[ni]) * sb[ni, None] > 0
+        f = f * on_side
         f_mean[ni] = f.mean(axis=1)
         # quadrature error: the 4-point rule against its own centre point (the 1-point rule)
         dg0[ni] = h.area[a[ni]] * np.abs(f_mean[ni] - f[:, 3])
@@ -91,8 +105,6 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
     vis = np.ones(n)
     test = np.flatnonzero(g0 > 0)
     if len(test):
-        from .hierarchy import sample_triangles
-
         targets = sample_triangles(tb[test], VIS_RAYS, rng)
         starts = xq[test][:, np.arange(VIS_RAYS) % q]
         ok = caster.visible(starts.reshape(-1, 3), targets.reshape(-1, 3),
@@ -101,19 +113,42 @@ def _evaluate_chunk(h: Hierarchy, i, j, caster, rng):
         vis[test] = ok.reshape(-1, VIS_RAYS).mean(axis=1)
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
-    # an element across the other's plane sends to (or sees) both of its sides, which one
-    # link cannot hold: flag it with its whole throughput so refinement splits it
-    across = straddles(h, b, a) | straddles(h, a, b)
     # constant elements misrepresent a close, strong transfer (corners): the error of the
     # piecewise-constant basis grows like (size / distance)^2 times the transfer itself
     small_ratio = h.size[a] / np.maximum(np.linalg.norm(cb - ca, axis=1), 1e-300)
     dG = dg0 * vis + g0 * partial * 0.5 + G * across + G * np.minimum(small_ratio, 1.0) ** 2
-    side_a = (sa < 0).astype(np.int8)
-    side_b = (sb < 0).astype(np.int8)
-    si = np.where(swap, side_b, side_a)
-    sj = np.where(swap, side_a, side_b)
+    si_out = np.where(swap, side_b, side_a)
+    sj_out = np.where(swap, side_a, side_b)
     keep = g0 > 0
-    return Links(i[keep], j[keep], si[keep], sj[keep], G[keep], dG[keep])
+    return Links(i[keep], j[keep], si_out[keep], sj_out[keep], G[keep], dG[keep])
+
+
+def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None):
+    """Links with a cluster end: the cluster formula, shadow rays between random members.
+
+    With `partial_out` (a list), partly visible pairs are not linked: their indices into the
+    input go to the list instead, for the caller to split (first links must not leak).
+    """
+    g0, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj)
+    live = np.flatnonzero(~excluded)
+    i, j, si, sj, g0, rel, blind = i[live], j[live], si[live], sj[live], g0[live], rel[live], blind[live]
+    vis = np.ones(len(live))
+    if len(live):
+        pa, na = sample_ends(h, cl, i, si, CLUSTER_RAYS, rng)
+        pb, nb = sample_ends(h, cl, j, sj, CLUSTER_RAYS, rng)
+        pb, nb = pb[:, ::-1], nb[:, ::-1]  # pair strata from opposite ends of the two orders
+        ok = caster.visible(pa.reshape(-1, 3), pb.reshape(-1, 3), na.reshape(-1, 3), nb.reshape(-1, 3))
+        vis = ok.reshape(-1, CLUSTER_RAYS).mean(axis=1)
+    partial = (vis > 0) & (vis < 1)
+    G = g0 * vis
+    # members hidden from the other end would still get their area's share of the flux
+    # (clusters spread it per area): a partly visible cluster link is wrong by up to g0
+    dG = G * rel + g0 * partial + blind
+    ok = np.ones(len(G), dtype=bool)
+    if partial_out is not None:
+        partial_out.append(live[partial])
+        ok = ~partial
+    return Links(i[ok], j[ok], si[ok].astype(np.int8), sj[ok].astype(np.int8), G[ok], dG[ok])
 
 
 def concat(parts) -> Links:
@@ -122,69 +157,145 @@ def concat(parts) -> Links:
     return Links(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("i", "j", "si", "sj", "G", "dG")))
 
 
-def evaluate(h: Hierarchy, i: np.ndarray, j: np.ndarray, caster, rng, reporter=None) -> Links:
+def evaluate(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, reporter=None) -> Links:
+    """Links for the pairs of ends (i, si)-(j, sj); ends < 0 are clusters."""
     parts = []
     for s in range(0, len(i), PAIR_CHUNK):
-        parts.append(_evaluate_chunk(h, i[s:s + PAIR_CHUNK], j[s:s + PAIR_CHUNK], caster, rng))
+        sl = slice(s, s + PAIR_CHUNK)
+        ii, jj, ssi, ssj = i[sl], j[sl], si[sl], sj[sl]
+        el = (ii >= 0) & (jj >= 0)
+        if el.any():
+            parts.append(_evaluate_elements(h, ii[el], jj[el], ssi[el], ssj[el], caster, rng))
+        if (~el).any():
+            parts.append(_evaluate_clusters(h, cl, ii[~el], jj[~el], ssi[~el], ssj[~el], caster, rng))
         if reporter is not None:
             reporter.check()
     return concat(parts)
 
 
-def initial_links(h: Hierarchy, caster, rng, reporter=None, on_progress=None) -> Links:
-    """Every pair of input triangles (i < j), streamed in row blocks; O(k^2), see clustering."""
-    n = h.n_roots
+def _as_ends(x):
+    """Cluster-tree ends (-1 - cluster, or root patch 2t + side) -> (link end, side)."""
+    return np.where(x < 0, x, x // 2), np.where(x < 0, 0, x % 2).astype(np.int8)
+
+
+def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None) -> Links:
+    """Links from the top of the cluster tree down to pairs the cluster formula can hold.
+
+    Every pair of member patches is covered exactly once: a pair of ends is linked when it
+    is admissible (far and facing), dropped when it cannot exchange light, and otherwise
+    replaced by the pairs of the larger end's children; a cluster's own interior becomes the
+    pairs (and interiors) of its two children. Pairs of input-triangle patches get exact links.
+    """
+    top = cl.top
+    k = len(top)
+    a_idx, b_idx = np.triu_indices(k, 1)
+    pa, pb = top[a_idx], top[b_idx]
+    inside = top[top < 0]  # clusters whose interior still needs linking
     parts = []
-    rows_per_block = max(1, PAIR_CHUNK // max(n, 1))
-    for r0 in range(0, n, rows_per_block):
-        rows = np.arange(r0, min(n, r0 + rows_per_block))
-        i = np.repeat(rows, n)
-        j = np.tile(np.arange(n), len(rows))
-        keep = j > i
-        parts.append(evaluate(h, i[keep], j[keep], caster, rng, reporter))
+    rounds = 0
+    while len(pa) or len(inside):
+        rounds += 1
+        # interiors: the children's pair, and their own interiors
+        c = -1 - inside
+        pa = np.concatenate([pa, cl.child_a[c]])
+        pb = np.concatenate([pb, cl.child_b[c]])
+        kids = np.concatenate([cl.child_a[c], cl.child_b[c]])
+        inside = kids[kids < 0]
+        ea, sa = _as_ends(pa)
+        eb, sb = _as_ends(pb)
+        el = (ea >= 0) & (eb >= 0)
+        if el.any():
+            parts.append(evaluate(h, cl, ea[el], eb[el], sa[el], sb[el], caster, rng, reporter))
+        m = np.flatnonzero(~el)
+        ea, sa, eb, sb, pa, pb = ea[m], sa[m], eb[m], sb[m], pa[m], pb[m]
+        g0, rel, excluded, admissible, _ = approximate(h, cl, ea, sa, eb, sb)
+        ok = np.flatnonzero(~excluded & admissible)
+        hidden = []
+        if len(ok):
+            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng, hidden))
+        split = np.flatnonzero(~excluded & ~admissible)
+        if hidden:
+            split = np.concatenate([split, ok[hidden[0]]])
+        pa, pb, ea, eb = pa[split], pb[split], ea[split], eb[split]
+        # open the larger end (a cluster; a patch is opened only through its partner)
+        size_a, size_b = end_size(h, cl, ea), end_size(h, cl, eb)
+        open_a = (pa < 0) & ((size_a >= size_b) | (pb >= 0))
+        opened = np.where(open_a, pa, pb)
+        other = np.where(open_a, pb, pa)
+        oc = -1 - opened
+        pa = np.concatenate([cl.child_a[oc], cl.child_b[oc]])
+        pb = np.concatenate([other, other])
+        if reporter is not None:
+            reporter.check()
         if on_progress is not None:
-            on_progress(min(1.0, (r0 + len(rows)) * (2 * n - r0 - len(rows)) / max(n * n, 1)))
+            on_progress(min(1.0, rounds / 40))
     return concat(parts)
 
 
-def link_errors(links: Links, rho_node, psi_density, b_node):
+def link_errors(links: Links, pi, pj, rho_node, psi_density, b_node):
     """(L,) importance-weighted error of each link: the larger of its two directions.
 
-    rho_node, psi_density, b_node: (patches, C) reflectance, importance per area and
-    radiosity of every patch (element side). A link's contribution to the detector
-    response is rho_i * (Psi_i / A_i) * G_ij * B_j; its error uses dG instead of G.
+    pi, pj: the links' node ids (Transport.pi / pj); rho_node, psi_density, b_node:
+    (nodes, C) reflectance, importance per area and radiosity of every node (element
+    side or cluster). A link's contribution to the detector response is
+    rho_i * (Psi_i / A_i) * G_ij * B_j; its error uses dG instead of G.
     """
-    pi = 2 * links.i + links.si
-    pj = 2 * links.j + links.sj
     e_ij = (rho_node[pi] * psi_density[pi] * b_node[pj]).mean(axis=1)
     e_ji = (rho_node[pj] * psi_density[pj] * b_node[pi]).mean(axis=1)
     return links.dG * np.maximum(e_ij, e_ji)
 
 
-def refine(h: Hierarchy, links: Links, chosen: np.ndarray, caster, rng, total_area, reporter=None):
-    """Replace the chosen links by links to the children of one of their elements.
+def refine(h: Hierarchy, cl: Clusters, links: Links, chosen: np.ndarray, caster, rng, total_area,
+           reporter=None):
+    """Replace the chosen links by links to the children of one of their ends.
 
     Returns (new Links, kept mask over the old links, ids of newly split elements).
-    Links whose elements are both at the minimum size stay as they are.
+    Links whose ends cannot be split (elements at the minimum size) stay as they are.
     """
     i, j = links.i[chosen], links.j[chosen]
-    # split the smaller element: the receiver quadrature runs over it and the contour is exact
-    # over the larger, so that is where the error lives -- unless one lies across the other's
-    # plane (split that one) or the larger is partly hidden (split the larger)
-    across_i, across_j = straddles(h, i, j), straddles(h, j, i)
+    si, sj = links.si[chosen], links.sj[chosen]
+    el = (i >= 0) & (j >= 0)
+    ie, je = np.maximum(i, 0), np.maximum(j, 0)
+    splittable_i = (i >= 0) & (h.area[ie] > MIN_RELATIVE_AREA * total_area) & (h.level[ie] < MAX_DEPTH)
+    splittable_j = (j >= 0) & (h.area[je] > MIN_RELATIVE_AREA * total_area) & (h.level[je] < MAX_DEPTH)
+    # element pairs: split the smaller element (the receiver quadrature runs over it and the
+    # contour is exact over the larger, so that is where the error lives) -- unless one lies
+    # across the other's plane (split that one) or the larger is partly hidden (split the larger)
+    across_i, across_j = straddles(h, ie, je), straddles(h, je, ie)
     g0_share = links.G[chosen] / np.maximum(links.dG[chosen], 1e-300)
-    larger_i = h.area[i] >= h.area[j]
-    split_i = np.where(across_i != across_j, across_i, np.where(g0_share < 1.0, larger_i, ~larger_i))
-    big = np.where(split_i, i, j)
-    ok = (h.area[big] > MIN_RELATIVE_AREA * total_area) & (h.level[big] < MAX_DEPTH)
-    chosen, i, j, split_i, big = chosen[ok], i[ok], j[ok], split_i[ok], big[ok]
+    larger_i = h.area[ie] >= h.area[je]
+    split_i_el = np.where(across_i != across_j, across_i, np.where(g0_share < 1.0, larger_i, ~larger_i))
+    # with a cluster end: open the larger end; an element end only if it can be split
+    size_i, size_j = end_size(h, cl, i), end_size(h, cl, j)
+    j_locked = (j >= 0) & ~splittable_j
+    split_i_cl = np.where(i < 0, (size_i >= size_j) | j_locked, splittable_i & (size_i > size_j))
+    split_i = np.where(el, split_i_el, split_i_cl)
+    can = np.where(split_i, (i < 0) | splittable_i, (j < 0) | splittable_j)
+    chosen, i, j, si, sj, split_i = (x[can] for x in (chosen, i, j, si, sj, split_i))
     keep = np.ones(len(links), dtype=bool)
     keep[chosen] = False
-    before = len(h)
-    uniq = np.unique(big)
-    kids_per_link = h.subdivide(uniq)[np.searchsorted(uniq, big)]  # (n, 4)
+    opened = np.where(split_i, i, j)
+    opened_side = np.where(split_i, si, sj)
     other = np.where(split_i, j, i)
-    ni = np.where(split_i[:, None], kids_per_link, other[:, None]).ravel()
-    nj = np.where(split_i[:, None], other[:, None], kids_per_link).ravel()
-    new = evaluate(h, ni, nj, caster, rng, reporter)
+    other_side = np.where(split_i, sj, si)
+    before = len(h)
+    # elements: four children on the same side
+    e = np.flatnonzero(opened >= 0)
+    uniq = np.unique(opened[e])
+    kids = h.subdivide(uniq)[np.searchsorted(uniq, opened[e])] if len(e) else np.zeros((0, 4), np.int64)
+    # clusters: their two children (clusters or input-triangle patches)
+    c = np.flatnonzero(opened < 0)
+    cid = -1 - opened[c]
+    ka, sa = _as_ends(cl.child_a[cid])
+    kb, sb = _as_ends(cl.child_b[cid])
+    new_open = np.concatenate([kids.ravel(), ka, kb])
+    new_open_side = np.concatenate([np.repeat(opened_side[e], 4), sa, sb]).astype(np.int8)
+    new_other = np.concatenate([np.repeat(other[e], 4), other[c], other[c]])
+    new_other_side = np.concatenate([np.repeat(other_side[e], 4), other_side[c], other_side[c]]).astype(np.int8)
+    new_split_i = np.concatenate([np.repeat(split_i[e], 4), split_i[c], split_i[c]])
+    ni = np.where(new_split_i, new_open, new_other)
+    nj = np.where(new_split_i, new_other, new_open)
+    nsi = np.where(new_split_i, new_open_side, new_other_side).astype(np.int8)
+    nsj = np.where(new_split_i, new_other_side, new_open_side).astype(np.int8)
+    new = evaluate(h, cl, ni, nj, nsi, nsj, caster, rng, reporter)
     return new, keep, np.arange(before, len(h))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .cluster import Clusters
 from .hierarchy import Hierarchy
 from .linking import Links
 
@@ -26,29 +27,53 @@ MAX_ITERATIONS = 20000
 
 
 class Transport:
-    """The operator S on the current hierarchy's leaf patches (index 2k + side for leaf k)."""
+    """The operator S on the current hierarchy's leaf patches (index 2k + side for leaf k).
 
-    def __init__(self, h: Hierarchy, links: Links):
+    Nodes are every element patch (2e + side) followed by the clusters (2 len(h) + c);
+    a cluster's value is the area average of its member patches, and flux it receives
+    spreads over them per area.
+    """
+
+    def __init__(self, h: Hierarchy, links: Links, cl: Clusters):
         self.leaves = h.leaves()
         rows, cols = h.ancestors(self.leaves)
         self.anc_leaf = np.concatenate([2 * rows, 2 * rows + 1])
         self.anc_node = np.concatenate([2 * cols, 2 * cols + 1])
         self.area_leaf = np.repeat(h.area[self.leaves], 2)
-        self.area_node = np.maximum(np.repeat(h.area, 2), 1e-300)
-        self.n_nodes = 2 * len(h)
+        self.n_elem = 2 * len(h)
+        self.cl_patch = cl.member_of  # membership COO: root patch (= element patch id), cluster
+        self.cl_id = cl.cluster_of
+        self.n_clusters = len(cl)
+        self.area_node = np.maximum(np.concatenate([np.repeat(h.area, 2), cl.area]), 1e-300)
+        self.n_nodes = self.n_elem + self.n_clusters
         self.n = 2 * len(self.leaves)
-        self.pi = 2 * links.i + links.si
-        self.pj = 2 * links.j + links.sj
+        self.pi = np.where(links.i >= 0, 2 * links.i + links.si, self.n_elem - 1 - links.i)
+        self.pj = np.where(links.j >= 0, 2 * links.j + links.sj, self.n_elem - 1 - links.j)
         self.G = links.G
+        self.root_patch = np.repeat(2 * h.root[self.leaves], 2) + np.tile([0, 1], len(self.leaves))
+        self.root_of_node = np.repeat(2 * h.root, 2) + np.tile([0, 1], len(h))
+        self.scale = None  # (n,) closure scaling of both ends of the transport (bake._closure)
+
+    def _up(self, node_sums: np.ndarray) -> np.ndarray:
+        """Sums over element patches -> the same sums over clusters."""
+        return np.bincount(self.cl_id, weights=node_sums[self.cl_patch], minlength=self.n_clusters)
 
     def pull(self, x: np.ndarray) -> np.ndarray:
-        """Leaf values (n,) -> area averages on every patch of the hierarchy (n_nodes,)."""
-        w = (self.area_leaf * x)[self.anc_leaf]
-        return np.bincount(self.anc_node, weights=w, minlength=self.n_nodes) / self.area_node
+        """Leaf values (n,) -> area averages on every node (n_nodes,)."""
+        return self.pull_sum(self.area_leaf * x) / self.area_node
 
     def pull_sum(self, x: np.ndarray) -> np.ndarray:
-        """Leaf values (n,) -> sums over the leaves of every patch (extensive quantities)."""
-        return np.bincount(self.anc_node, weights=x[self.anc_leaf], minlength=self.n_nodes)
+        """Leaf values (n,) -> sums over the leaves of every node (extensive quantities)."""
+        el = np.bincount(self.anc_node, weights=x[self.anc_leaf], minlength=self.n_elem)
+        return np.concatenate([el, self._up(el)])
+
+    def from_roots(self, per_root_patch: np.ndarray) -> np.ndarray:
+        """(2 n_roots, C) values per input-triangle patch -> (n_nodes, C): elements take
+        their input triangle's, clusters the area average of their members'."""
+        el = per_root_patch[self.root_of_node]
+        w = self.area_node[:self.n_elem, None] * el
+        cl = np.stack([self._up(w[:, c]) for c in range(el.shape[1])], 1) / self.area_node[self.n_elem:, None]
+        return np.concatenate([el, cl])
 
     def gather(self, x: np.ndarray) -> np.ndarray:
         """Irradiance-like flux per patch (n_nodes,): sum over links of G * pulled x."""
@@ -57,16 +82,24 @@ class Transport:
                 + np.bincount(self.pj, weights=self.G * xb[self.pi], minlength=self.n_nodes))
 
     def push(self, flux: np.ndarray) -> np.ndarray:
-        """Flux received by patches (n_nodes,) -> irradiance at the leaves (n,)."""
-        return np.bincount(self.anc_leaf, weights=(flux / self.area_node)[self.anc_node], minlength=self.n)
+        """Flux received by nodes (n_nodes,) -> irradiance at the leaves (n,)."""
+        e = flux / self.area_node
+        from_clusters = np.bincount(self.cl_patch, weights=e[self.n_elem:][self.cl_id], minlength=self.n_elem)
+        return (np.bincount(self.anc_leaf, weights=e[:self.n_elem][self.anc_node], minlength=self.n)
+                + from_clusters[self.root_patch])
 
     def apply(self, x: np.ndarray) -> np.ndarray:
-        """S x for one channel (n,)."""
-        return self.area_leaf * self.push(self.gather(x))
+        """S x for one channel (n,), with the closure's symmetric scaling D S D if set."""
+        if self.scale is None:
+            return self.area_leaf * self.push(self.gather(x))
+        return self.scale * self.area_leaf * self.push(self.gather(self.scale * x))
 
     def irradiance(self, b: np.ndarray) -> np.ndarray:
         """(n, C) irradiance at leaf patches from radiosity b (n, C)."""
-        return np.stack([self.push(self.gather(b[:, c])) for c in range(b.shape[1])], 1)
+        return self.apply_each(b) / np.maximum(self.area_leaf, 1e-300)[:, None]
+
+    def apply_each(self, b: np.ndarray) -> np.ndarray:
+        return np.stack([self.apply(b[:, c]) for c in range(b.shape[1])], 1)
 
 
 def _cg(apply_m, diag, rhs, x0, check=None):

@@ -3,10 +3,12 @@ formula itself is exact, the residual is the receiver quadrature."""
 import numpy as np
 import pytest
 
+import solver.cluster as cluster
 from scenes import Builder
 from solver.formfactor import point_polygon, regular_polygon
 from solver.hierarchy import Hierarchy
 from solver.linking import initial_links
+from solver.solve import Transport
 from solver.visibility import RayCaster
 
 
@@ -45,12 +47,18 @@ def test_polygon_crossing_the_tangent_plane_is_clipped():
     assert point_polygon(p, n, sq[None])[0] == pytest.approx(point_polygon(p, n, top[None])[0], abs=1e-12)
 
 
-def test_closure_of_a_cube():
-    """Sum_j F_ij = 1 within 1e-3 from each face of a closed unit cube (links with visibility)."""
+def test_closure_of_a_cube(monkeypatch):
+    """Sum_j F_ij = 1 within 1e-3 from each face of a closed unit cube (exact links between
+    input triangles with visibility; the cluster formula is switched off for this check)."""
+    monkeypatch.setattr(cluster, "ADMISSIBLE", 0.0)
     s = Builder().box((0, 0, 0), (1, 1, 1), n=1).scene()
     h = Hierarchy(s.vertices[s.triangles])
-    links = initial_links(h, RayCaster(s.vertices, s.triangles), np.random.default_rng(0))
-    g = np.bincount(links.i, links.G, len(h)) + np.bincount(links.j, links.G, len(h))
+    caster = RayCaster(s.vertices, s.triangles)
+    cl = cluster.build_clusters(h)
+    links = initial_links(h, cl, caster, np.random.default_rng(0))
+    assert (links.i >= 0).all() and (links.j >= 0).all()
+    t = Transport(h, links, cl)
+    rows = t.push(t.gather(np.ones(t.n)))[0::2]  # the inner (front) side of each triangle
     face = s.triangle_face
-    per_face = np.bincount(face, g) / np.bincount(face, h.area)
+    per_face = np.bincount(face, rows * h.area) / np.bincount(face, h.area)
     assert np.abs(per_face - 1).max() < 1e-3

@@ -1,0 +1,298 @@
+"""Clusters above the input triangles (Smits-Arvo-Greenberg 94, Sillion 95), and the first links.
+
+Linking every pair of input triangles is O(k^2). Instead, the *patches* of the
+input triangles (one per side) are grouped into a tree of clusters: first by
+orientation (24 normal bins, so a cluster's members face roughly one way),
+then by halving the longest extent. A link may join two clusters, a cluster
+and an element, or two elements; a cluster link stands for every pair of
+member patches with one throughput
+
+    G = A_a A_b cos_a cos_b V / (pi r^2)      (mean normals, centre to centre)
+
+which is symmetric, so the solve stays SPD. Its error estimate covers the
+spread of distances and of cosines across the members and partial visibility;
+refinement opens the larger end until links are accurate where importance
+says they matter. The first links come from the top clusters by splitting
+every pair that is too close for the formula (an admissibility test, as in
+fast multipole methods), which leaves O(k log k) links.
+
+Link ends are encoded in `Links.i / Links.j`: an element id e >= 0 (its side in
+si / sj) or a cluster id c as -1 - c.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .hierarchy import Hierarchy
+
+ADMISSIBLE = 0.5  # (R_a + R_b) / distance below which a pair starts as one link (error-driven after)
+VIS_RAYS = 16  # per cluster link, stratified over the members (finds hidden members)
+FLAT_CONE = 1e-6  # radians: members this parallel count as one facing
+_MIN_COS = 0.05
+ENCLOSURE_RAYS = 8  # relative cosine errors are measured against at least this
+
+
+@dataclass
+class Clusters:
+    order: np.ndarray  # (P,) root patches (2 * triangle + side) in tree order
+    lo: np.ndarray  # (C,) each cluster's members are order[lo:hi]
+    hi: np.ndarray
+    child_a: np.ndarray  # (C,) children as ends: -1 - cluster, or a root patch id >= 0
+    child_b: np.ndarray
+    top: np.ndarray  # (T,) clusters without a parent
+    centre: np.ndarray  # (C, 3) area-weighted centroid
+    radius: np.ndarray  # (C,) bounding radius about the centre
+    area: np.ndarray  # (C,) member patch area
+    normal: np.ndarray  # (C, 3) mean member normal (unit)
+    cone: np.ndarray  # (C,) largest angle between the mean and a member normal, radians
+    thickness: np.ndarray  # (C,) largest distance of a member vertex from the mean plane
+    cum_area: np.ndarray  # (P + 1,) running patch area along `order` (area-weighted sampling)
+    member_of: np.ndarray  # COO (root patch, cluster) over every membership
+    cluster_of: np.ndarray
+
+    def __len__(self):
+        return len(self.lo)
+
+
+def _normal_bins(n: np.ndarray) -> np.ndarray:
+    """(P,) one of 24 orientation bins: dominant axis and sign, then the signs of the other two."""
+    ax = np.argmax(np.abs(n), axis=1)
+    sign = n[np.arange(len(n)), ax] > 0
+    u = n[np.arange(len(n)), (ax + 1) % 3] > 0
+    v = n[np.arange(len(n)), (ax + 2) % 3] > 0
+    return ((ax * 2 + sign) * 2 + u) * 2 + v
+
+
+def enclosed_patches(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.ndarray:
+    """(2 n_roots,) bool: patches that see only back sides (inside closed solids).
+
+    A cluster spreads received flux over its members per area, so it must not mix
+    the inside of a closed object with the room around it: light would leak in.
+    """
+    from .lights import _basis
+
+    n = h.n_roots
+    patch = np.arange(2 * n)
+    tri = patch // 2
+    nrm = h.normal[tri] * (1.0 - 2.0 * (patch % 2))[:, None]
+    # one cosine-distributed direction per stratum, from a random point of the patch
+    uv = (np.stack([np.arange(rays), rng.random(rays)], 1)[None] + rng.random((len(patch), rays, 2))) \
+        * np.array([1.0 / rays, 1.0])
+    r, phi = np.sqrt(uv[..., 0]), 2 * np.pi * uv[..., 1]
+    u, v = _basis(nrm)
+    dirs = (r * np.cos(phi))[..., None] * u[:, None] + (r * np.sin(phi))[..., None] * v[:, None] \
+        + np.sqrt(np.maximum(0, 1 - uv[..., 0]))[..., None] * nrm[:, None]
+    from .hierarchy import sample_triangles
+
+    start = sample_triangles(h.tri[tri], 1, rng)[:, 0]
+    o = np.repeat(start + nrm * caster.offset, rays, 0)
+    hit, _, _, _ = caster.first_hit(o, dirs.reshape(-1, 3))
+    back = (hit >= 0) & (np.einsum("nc,nc->n", dirs.reshape(-1, 3), h.normal[np.maximum(hit, 0)]) > 0)
+    return back.reshape(-1, rays).mean(axis=1) > 0.5
+
+
+def build_clusters(h: Hierarchy, enclosed: np.ndarray | None = None) -> Clusters:
+    """The cluster tree over the root patches of h (its input triangles, two sides each)."""
+    n_roots = h.n_roots
+    patch = np.arange(2 * n_roots)
+    tri = patch // 2
+    sign = 1.0 - 2.0 * (patch % 2)
+    pnormal = h.normal[tri] * sign[:, None]
+    parea = h.area[tri]
+    pcentre = h.centroid[tri]
+    bins = _normal_bins(pnormal)
+    if enclosed is not None:
+        bins = bins + 24 * enclosed
+    order = patch[np.lexsort((np.arange(len(patch)), bins))]
+    edges = np.flatnonzero(np.diff(bins[order])) + 1
+    starts = np.concatenate([[0], edges]).astype(np.int64)
+    ends = np.concatenate([edges, [len(order)]]).astype(np.int64)
+    los, his, parents, slots = [], [], [], []
+    # level-synchronous halving: ranges of `order` with more than one member are split at
+    # their median along their longest extent
+    lo, hi = starts, ends
+    parent = np.full(len(lo), -1, dtype=np.int64)
+    slot = np.zeros(len(lo), dtype=np.int8)
+    first_id = 0
+    while len(lo):
+        ids = first_id + np.arange(len(lo))
+        los.append(lo)
+        his.append(hi)
+        parents.append(parent)
+        slots.append(slot)
+        first_id += len(lo)
+        big = hi - lo > 1
+        lo_b, hi_b, id_b = lo[big], hi[big], ids[big]
+        if len(lo_b) == 0:
+            break
+        # sort members of each splitting range along its longest bounding-box axis
+        seg = np.repeat(np.arange(len(lo_b)), hi_b - lo_b)
+        pos = _ranges(lo_b, hi_b)
+        c = pcentre[order[pos]]
+        mn = np.full((len(lo_b), 3), np.inf)
+        mx = np.full((len(lo_b), 3), -np.inf)
+        np.minimum.at(mn, seg, c)
+        np.maximum.at(mx, seg, c)
+        axis = np.argmax(mx - mn, axis=1)
+        key = c[np.arange(len(c)), axis[seg]]
+        sorted_pos = pos[np.lexsort((key, seg))]
+        order[pos] = order[sorted_pos]
+        mid = (lo_b + hi_b) // 2
+        lo = np.concatenate([lo_b, mid])
+        hi = np.concatenate([mid, hi_b])
+        parent = np.concatenate([id_b, id_b])
+        slot = np.concatenate([np.zeros(len(lo_b), np.int8), np.ones(len(lo_b), np.int8)])
+    lo, hi = np.concatenate(los), np.concatenate(his)
+    parent, slot = np.concatenate(parents), np.concatenate(slots)
+    n_c = len(lo)
+    # a single-member range is the root patch itself, not a cluster
+    single = hi - lo == 1
+    keep = ~single
+    new_id = np.full(n_c, -1, dtype=np.int64)
+    new_id[keep] = np.arange(keep.sum())
+    end = np.where(single, order[np.minimum(lo, len(order) - 1)], -1 - new_id)
+    child_a = np.full(n_c, 0, dtype=np.int64)
+    child_b = np.full(n_c, 0, dtype=np.int64)
+    has_parent = parent >= 0
+    child_a[parent[has_parent & (slot == 0)]] = end[has_parent & (slot == 0)]
+    child_b[parent[has_parent & (slot == 1)]] = end[has_parent & (slot == 1)]
+    top_all = np.flatnonzero(~has_parent)
+    top_ends = end[top_all]
+    lo, hi, child_a, child_b = lo[keep], hi[keep], child_a[keep], child_b[keep]
+    # membership COO and per-cluster geometry
+    member_pos = _ranges(lo, hi)
+    cluster_of = np.repeat(np.arange(len(lo)), hi - lo)
+    member_of = order[member_pos]
+    area = np.bincount(cluster_of, weights=parea[member_of], minlength=len(lo))
+    w = parea[member_of][:, None]
+    centre = np.stack([np.bincount(cluster_of, weights=(w * pcentre[member_of])[:, k], minlength=len(lo))
+                       for k in range(3)], 1) / np.maximum(area, 1e-300)[:, None]
+    nsum = np.stack([np.bincount(cluster_of, weights=(w * pnormal[member_of])[:, k], minlength=len(lo))
+                     for k in range(3)], 1)
+    normal = nsum / np.maximum(np.linalg.norm(nsum, axis=1, keepdims=True), 1e-300)
+    cosm = np.einsum("nc,nc->n", pnormal[member_of], normal[cluster_of])
+    cone = np.zeros(len(lo))
+    np.maximum.at(cone, cluster_of, np.arccos(np.clip(cosm, -1.0, 1.0)))
+    corner = h.tri[member_of // 2]  # (M, 3, 3)
+    reach = np.linalg.norm(corner - centre[cluster_of][:, None], axis=2).max(axis=1)
+    radius = np.zeros(len(lo))
+    np.maximum.at(radius, cluster_of, reach)
+    depth = np.abs(np.einsum("mkc,mc->mk", corner - centre[cluster_of][:, None], normal[cluster_of])).max(axis=1)
+    thickness = np.zeros(len(lo))
+    np.maximum.at(thickness, cluster_of, depth)
+    cum_area = np.concatenate([[0.0], np.cumsum(parea[order])])
+    # top ends that are single patches (a bin with one member) stay as patches
+    return Clusters(order, lo, hi, child_a, child_b, top_ends, centre, radius, area, normal, cone, thickness,
+                    cum_area, member_of, cluster_of)
+
+
+def _ranges(lo, hi):
+    """Concatenation of arange(lo[k], hi[k]) for all k, vectorised."""
+    counts = hi - lo
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    starts = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return starts + np.arange(total)
+
+
+# --- ends: geometry shared by clusters and elements --------------------------------------
+
+def end_geometry(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray):
+    """Centre, bounding radius, area, side-facing unit normal, normal cone and thickness of link ends."""
+    is_c = e < 0
+    c = np.where(is_c, -1 - e, 0)
+    el = np.where(is_c, 0, e)
+    sign = (1.0 - 2.0 * s)[:, None]
+    centre = np.where(is_c[:, None], cl.centre[c], h.centroid[el])
+    tri = h.tri[el]
+    el_radius = np.linalg.norm(tri - h.centroid[el][:, None], axis=2).max(axis=1)
+    radius = np.where(is_c, cl.radius[c], el_radius)
+    area = np.where(is_c, cl.area[c], h.area[el])
+    normal = np.where(is_c[:, None], cl.normal[c], h.normal[el] * sign)
+    cone = np.where(is_c, cl.cone[c], 0.0)
+    thick = np.where(is_c, cl.thickness[c], 0.0)
+    return centre, radius, area, normal, cone, thick
+
+
+def end_size(h: Hierarchy, cl: Clusters, e: np.ndarray) -> np.ndarray:
+    is_c = e < 0
+    return np.where(is_c, 2.0 * cl.radius[np.where(is_c, -1 - e, 0)], h.size[np.where(is_c, 0, e)])
+
+
+def _cos_bounds(cos_c, spread):
+    """Smallest and largest cosine over members whose angle differs from acos(cos_c) by <= spread."""
+    theta = np.arccos(np.clip(cos_c, -1.0, 1.0))
+    return np.cos(np.minimum(theta + spread, np.pi)), np.cos(np.maximum(theta - spread, 0.0))
+
+
+def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj):
+    """Cluster-formula throughput of pairs with at least one cluster end.
+
+    Returns (G0 without visibility, relative error, excluded, admissible, error where the
+    centres do not face): excluded pairs cannot exchange light (no member of one end faces
+    any member of the other).
+    """
+    ca, ra, aa, na, ka, ta = end_geometry(h, cl, i, si)
+    cb, rb, ab, nb, kb, tb = end_geometry(h, cl, j, sj)
+    d = cb - ca
+    r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+    d /= r[:, None]
+    ratio = np.minimum((ra + rb) / r, 1e6)
+    beta = np.arcsin(np.minimum(ratio, 1.0))
+    cos_a = np.einsum("nc,nc->n", na, d)
+    cos_b = -np.einsum("nc,nc->n", nb, d)
+    lo_a, hi_a = _cos_bounds(cos_a, ka + beta)
+    lo_b, hi_b = _cos_bounds(cos_b, kb + beta)
+    excluded = (hi_a <= 0) | (hi_b <= 0)
+    # a flat end (one plane, one facing) sees nothing that lies wholly on or behind its plane
+    tol = 1e-7 * (ra + rb)
+    excluded |= (ka <= FLAT_CONE) & (ta <= tol) & (_reach(cb - ca, na, nb, rb, tb) <= tol)
+    excluded |= (kb <= FLAT_CONE) & (tb <= tol) & (_reach(ca - cb, nb, na, ra, ta) <= tol)
+    g0 = aa * ab * np.maximum(cos_a, 0) * np.maximum(cos_b, 0) / (np.pi * np.maximum(r * r, 1e-300))
+    g0 = np.minimum(g0, np.minimum(aa, ab))  # G = A_a F_ab <= min(A_a, A_b)
+    # the centre-point formula is exact for linear variation across the ends, so its error is
+    # second order: in the spread of distances and in the spread of cosines over the members
+    spread_a = (np.maximum(cos_a, 0) - np.maximum(lo_a, 0)) / np.maximum(cos_a, _MIN_COS)
+    spread_b = (np.maximum(cos_b, 0) - np.maximum(lo_b, 0)) / np.maximum(cos_b, _MIN_COS)
+    rel = ratio ** 2 + spread_a ** 2 + spread_b ** 2 + (lo_a < 0) + (lo_b < 0)
+    rel = np.minimum(rel, 2.0)
+    admissible = ratio < ADMISSIBLE
+    # where the centres do not face, some members still may: the most they could exchange
+    g_up = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(r * r, 1e-300)), np.minimum(aa, ab))
+    dg_blind = np.where(g0 > 0, 0.0, g_up)
+    return g0, rel, excluded, admissible, dg_blind
+
+
+def _reach(offset, m, n_other, r_other, t_other):
+    """Bound on how far in front of a plane (normal m, through the origin of offset) an end
+    reaches: its centre's height plus its slab (normal n_other, half-thickness t_other, radius r_other)."""
+    c = np.einsum("nc,nc->n", n_other, m)
+    return np.einsum("nc,nc->n", offset, m) + t_other * np.abs(c) + r_other * np.sqrt(np.maximum(1 - c * c, 0))
+
+
+def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng):
+    """(N, count, 3) area-uniform points on link ends (on a random member patch of a cluster)
+    and (N, count, 3) the side-facing normals there."""
+    from .hierarchy import sample_triangles
+
+    is_c = e < 0
+    c = np.where(is_c, -1 - e, 0)
+    n = len(e)
+    tri_id = np.repeat(np.where(is_c, 0, e), count)
+    side = np.repeat(s, count).astype(np.int64)
+    if is_c.any():
+        lo_a = cl.cum_area[cl.lo[c]]
+        hi_a = cl.cum_area[cl.hi[c]]
+        # stratified along the tree order, which is spatially coherent
+        strata = (np.arange(count) + rng.random((n, count))) / count
+        u = lo_a[:, None] + strata * (hi_a - lo_a)[:, None]
+        k = np.clip(np.searchsorted(cl.cum_area, u.ravel(), side="right") - 1, 0, len(cl.order) - 1)
+        member = np.repeat(is_c, count)
+        tri_id = np.where(member, cl.order[k] // 2, tri_id)
+        side = np.where(member, cl.order[k] % 2, side)
+    pts = sample_triangles(h.tri[tri_id][:, None].reshape(-1, 3, 3), 1, rng).reshape(n, count, 3)
+    nrm = (h.normal[tri_id] * (1.0 - 2.0 * side)[:, None]).reshape(n, count, 3)
+    return pts, nrm

@@ -1,0 +1,107 @@
+"""Clusters above the input triangles: tree bounds, exact coverage by the first links, and
+agreement of clustered and unclustered bakes."""
+import numpy as np
+import pytest
+
+import solver.cluster as cluster
+from scenes import Builder, centroid_points
+from solver import Settings, bake
+from solver.cluster import build_clusters, enclosed_patches
+from solver.hierarchy import Hierarchy
+from solver.linking import initial_links
+from solver.visibility import RayCaster
+
+
+def furnished_box():
+    b = Builder().box((0, 0, 0), (2, 2, 1.5), n=4, rho=(0.6, 0.6, 0.6))
+    b.box((0.4, 0.5, 0), (0.9, 1.1, 0.6), n=2, rho=(0.5, 0.4, 0.3), inward=False)
+    b.grid((0.8, 0.8, 1.49), (0, 0.4, 0), (0.4, 0, 0), rho=(0, 0, 0), emit=(8.0, 8.0, 8.0))
+    return b.scene()
+
+
+def _setup(scene):
+    h = Hierarchy(scene.vertices[scene.triangles])
+    caster = RayCaster(scene.vertices, scene.triangles, 2)
+    return h, caster
+
+
+def test_tree_bounds_hold():
+    """Every patch is in exactly one leaf position and in all its ancestors; a cluster's
+    sphere holds its members' vertices and its children's members (exact, up to 1e-12)."""
+    s = furnished_box()
+    h, caster = _setup(s)
+    cl = build_clusters(h, enclosed_patches(h, caster, np.random.default_rng(0)))
+    n_patches = 2 * h.n_roots
+    assert np.array_equal(np.sort(cl.order), np.arange(n_patches))  # each patch once in the order
+    # children partition their parent's members
+    for c in range(len(cl)):
+        members = set(cl.order[cl.lo[c]:cl.hi[c]])
+        kids = set()
+        for k in (cl.child_a[c], cl.child_b[c]):
+            kids |= set(cl.order[cl.lo[-1 - k]:cl.hi[-1 - k]]) if k < 0 else {k}
+        assert kids == members
+        corners = h.tri[np.array(sorted(members)) // 2].reshape(-1, 3)
+        assert np.linalg.norm(corners - cl.centre[c], axis=1).max() <= cl.radius[c] * (1 + 1e-12)
+    # the top ends cover every patch once
+    top = []
+    for k in cl.top:
+        top += list(cl.order[cl.lo[-1 - k]:cl.hi[-1 - k]]) if k < 0 else [k]
+    assert sorted(top) == list(range(n_patches))
+    caster.close()
+
+
+def _member_patches(cl, e, s):
+    if e < 0:
+        return cl.order[cl.lo[-1 - e]:cl.hi[-1 - e]]
+    return np.array([2 * e + s])
+
+
+@pytest.mark.parametrize("admissible", [0.5, 0.9])
+def test_first_links_cover_every_pair_once(admissible, monkeypatch):
+    """Each pair of patches that can exchange light (facing, not coplanar) is stood for by
+    exactly one link -- never twice (double light) and never missing (lost light)."""
+    monkeypatch.setattr(cluster, "ADMISSIBLE", admissible)
+    b = Builder().box((0, 0, 0), (1, 1, 1), n=2)
+    b.box((0.3, 0.3, 0), (0.6, 0.6, 0.4), n=1, inward=False)
+    s = b.scene()
+    h, caster = _setup(s)
+    cl = build_clusters(h, enclosed_patches(h, caster, np.random.default_rng(1)))
+    links = initial_links(h, cl, caster, np.random.default_rng(2))
+    n_p = 2 * h.n_roots
+    count = np.zeros((n_p, n_p), dtype=int)
+    for i, si, j, sj in zip(links.i, links.si, links.j, links.sj):
+        pa, pb = _member_patches(cl, i, si), _member_patches(cl, j, sj)
+        count[np.ix_(pa, pb)] += 1
+        count[np.ix_(pb, pa)] += 1
+    assert count.max() == 1, "a patch pair is linked twice"
+    # every patch pair whose fronts face each other across open space must be linked
+    c = h.centroid
+    nrm = h.normal
+    p = np.arange(n_p)
+    pn = nrm[p // 2] * (1 - 2 * (p % 2))[:, None]
+    d = c[p // 2][None] - c[p // 2][:, None]
+    facing = (np.einsum("abc,ac->ab", d, pn) > 1e-9) & (np.einsum("abc,bc->ab", -d, pn) > 1e-9)
+    # only pairs that see each other at their centres (no blocker in between)
+    a_idx, b_idx = np.nonzero(np.triu(facing, 1))
+    seen = caster.visible(c[a_idx // 2], c[b_idx // 2], pn[a_idx], pn[b_idx])
+    missing = (count[a_idx, b_idx] == 0) & seen
+    assert missing.sum() == 0, f"{missing.sum()} facing, mutually visible patch pairs have no link"
+    caster.close()
+
+
+def test_clustered_and_unclustered_bakes_agree(monkeypatch):
+    """The same room with clusters and with links between input triangles only
+    (ADMISSIBLE = 0): values agree within the sum of their error thresholds (2 x 5 %)
+    in relative RMS, and the clustered bake starts from fewer links."""
+    s = furnished_box()
+    pts = centroid_points(s)
+    settings = Settings(use_importance=False, error_threshold=0.05)
+    clustered = bake(s, pts, settings)
+    monkeypatch.setattr(cluster, "ADMISSIBLE", 0.0)
+    plain = bake(s, pts, settings)
+    a, b = clustered.combined, plain.combined
+    rel = np.sqrt(((a - b) ** 2).sum() / (b ** 2).sum())
+    assert rel < 0.10, rel
+    first_c = clustered.report["iterations"][0]["links"]
+    first_p = plain.report["iterations"][0]["links"]
+    assert first_c < 0.75 * first_p, (first_c, first_p)
