@@ -414,9 +414,12 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
         out = np.flatnonzero(in_out)
         conf = conform_solver(out)
 
-    # output elements in lattice form; src = the solver element each lies in
+    # output elements in lattice form; src = the solver element each lies in, par = its parent's lattice
     e_root, e_lat, e_level, e_src = h.root[out], _lattice(h, out, kept_tri, v, n_lat), h.level[out].astype(
         np.int64), out
+    e_has_par = h.parent[out] >= 0
+    e_par = np.zeros_like(e_lat)
+    e_par[e_has_par] = _lattice(h, h.parent[out][e_has_par], kept_tri, v, n_lat)
     top = psi_node[out].max(initial=0.0)
     imp_node = psi_node / top if top > 0 else np.zeros_like(psi_node)
     # refinement weighs the error by importance relative to its area-weighted mean over the
@@ -434,31 +437,46 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     value = "combined" if quantity == "COMBINED" else "lighting"
     split_rounds = 0
     splits = 0
+
+    def surplus(lat, roots):
+        """(S,) largest gap between the gathered value at an edge midpoint and its edge's mean."""
+        r6, k6, p6, l6 = _element_points(lat, roots, canon, v, n_lat)
+        ids = shading.ids(r6, k6, p6, l6).reshape(-1, 6)  # gathers first: it grows the arrays
+        vals = getattr(shading, value)[ids]  # (S, 6, 3)
+        ends = 0.5 * (vals[:, 0:3] + np.roll(vals[:, 0:3], -1, axis=1))
+        return np.abs(vals[:, 3:6] - ends).max(axis=(1, 2))
+
     while True:
-        room = max_faces - len(conf.faces_key)
         splitting = not budget_reached and split_rounds < max_depth
-        # probe (gather at corners and edge midpoints) what may split, or everything for inspection
-        probe = np.ones(len(e_root), dtype=bool) if inspect else (
-            (weight_node[e_src] > 0) & (e_level < max_depth) if splitting else np.zeros(len(e_root), dtype=bool))
         err = np.full(len(e_root), np.nan)
-        sel = np.flatnonzero(probe)
+        if not splitting and not inspect:
+            break
+        # every corner is gathered (the mesh needs it anyway); the brightest sets the tolerance
+        r3, l3 = np.repeat(e_root, 3), e_lat.reshape(-1, 3)
+        k3 = _keys(l3, r3, canon)
+        ids = shading.ids(r3, k3, _key_positions(k3, l3, r3, v, v[canon], n_lat), l3)
+        corner_vals = getattr(shading, value)[ids].reshape(-1, 3, 3)
+        peak = np.zeros(len(objects))
+        np.maximum.at(peak, owner[e_root], corner_vals.max(axis=(1, 2)))
+        tol = error_threshold * np.maximum(peak[owner[e_root]], 1e-300)
+        # probe (gather at edge midpoints) what may split: an input triangle, or an element whose
+        # parent's linear colours missed by more than the tolerance (its corners are the parent's
+        # midpoints, so that costs no gather); with inspection, everything is measured
+        may = (weight_node[e_src] > 0) & (e_level < max_depth)
+        hp = np.flatnonzero(may & e_has_par)
+        if len(hp):
+            may[hp] = surplus(e_par[hp], e_root[hp]) * weight_node[e_src[hp]] > tol[hp]
+        sel = np.arange(len(e_root)) if inspect else np.flatnonzero(may)
         if len(sel):
-            r6, k6, p6, l6 = _element_points(e_lat[sel], e_root[sel], canon, v, n_lat)
-            ids = shading.ids(r6, k6, p6, l6).reshape(-1, 6)  # gathers first: it grows the arrays
-            vals = getattr(shading, value)[ids]  # (S, 6, 3)
-            ends = 0.5 * (vals[:, 0:3] + np.roll(vals[:, 0:3], -1, axis=1))
-            err[sel] = np.abs(vals[:, 3:6] - ends).max(axis=(1, 2))
+            err[sel] = surplus(e_lat[sel], e_root[sel])
         if not splitting or len(sel) == 0:
             break
-        peak = np.zeros(len(objects))
-        np.maximum.at(peak, owner[e_root[sel]], vals[:, :3].max(axis=(1, 2)))
-        tol = error_threshold * np.maximum(peak[owner[e_root]], 1e-300)
         score = np.nan_to_num(err * weight_node[e_src] / tol)
-        want = np.flatnonzero((score > 1.0) & (e_level < max_depth))
+        want = np.flatnonzero((score > 1.0) & may)
         if len(want) == 0:
             break
         want = want[np.argsort(-score[want], kind="stable")]
-        count = min(len(want), room // 6)
+        count = min(len(want), (max_faces - len(conf.faces_key)) // 6)
         accepted = None
         while count > 0:
             split = np.zeros(len(e_root), dtype=bool)
@@ -467,16 +485,18 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
             n_lat_e = np.concatenate([e_lat[~split], _subdivide_lattice(e_lat[split])])
             n_level = np.concatenate([e_level[~split], np.repeat(e_level[split] + 1, 4)])
             n_src = np.concatenate([e_src[~split], np.repeat(e_src[split], 4)])
+            n_has = np.concatenate([e_has_par[~split], np.ones(4 * split.sum(), dtype=bool)])
+            n_par = np.concatenate([e_par[~split], np.repeat(e_lat[split], 4, axis=0)])
             trial = _conform(n_root, n_lat_e, n_level, canon, v, n_lat)
             if len(trial.faces_key) <= max_faces:
-                accepted = (n_root, n_lat_e, n_level, n_src, trial)
+                accepted = (n_root, n_lat_e, n_level, n_src, n_has, n_par, trial)
                 break
             count //= 2
         if count < len(want):
             budget_reached = True
         if accepted is None:
             break
-        e_root, e_lat, e_level, e_src, conf = accepted
+        e_root, e_lat, e_level, e_src, e_has_par, e_par, conf = accepted
         splits += count
         split_rounds += 1
 

@@ -107,8 +107,9 @@ def test_refinement_follows_the_gathered_error_and_importance(box_mesh):
     area = 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1)
     front, back = c[:, 1] > 0.5, c[:, 1] < 0.5
     assert np.average(m.level, weights=area * front) > np.average(m.level, weights=area * back)
-    # refinement stopped only where error x relative importance is within the threshold x the
-    # brightest value (budget not reached; faces at the depth limit may exceed it)
+    # refinement stopped where error x relative importance is within the threshold x the brightest
+    # value (budget not reached; faces at the depth limit may exceed it). The rule also leaves an
+    # element unprobed when its parent was within the threshold; here that never hides an error.
     assert not info["budget_reached"]
     rel = m.importance / info["importance_mean"]
     below = m.level < 8
