@@ -4,10 +4,11 @@ mesh that cannot take the attribute, ...), everything the writes changed is put 
 ``atomic(finish)`` records, before ``finish`` runs, what a bake can change — the colour attribute
 of each target mesh (values, type, domain, the active and render colour names, the ownership
 property, and which attributes and UV maps it has), the pixels of every image of ours, the
-targets' render visibility, the view layer's material override, the report file, and which
-data-blocks exist — and restores all of it if ``finish`` raises. Data-blocks created by the
-failed writes are removed. The failure reaches the user as one BakeError line. Image files saved
-outside the .blend are not tracked.
+targets' render visibility, material slots and custom properties, the view layer's material
+override, the report file, the texture folder's files, and which data-blocks exist — and
+restores all of it if ``finish`` raises. Data-blocks and image files created by the failed
+writes are removed (an image file that was overwritten stays overwritten). The failure reaches
+the user as one BakeError line.
 """
 from __future__ import annotations
 
@@ -142,6 +143,14 @@ class Snapshot:
                         if i.get(writers.IMAGE_OWNER_KEY) and i.as_pointer() not in known]
         self.view_layer = context.view_layer
         self.override = context.view_layer.material_override
+        # the targets' material slots and custom properties (a preview switches slots)
+        self.objects = [(obj, [(sl.link, sl.material) for sl in obj.material_slots],
+                         {k: _plain(obj[k]) for k in obj.keys()}) for obj, _ in self.hidden]
+        # image files a texture bake saves beside the .blend
+        saving = getattr(props, "texture_output", "PACK") != "PACK" and getattr(props, "texture_folder", "")
+        self.folder = bpy.path.abspath(props.texture_folder) if saving else ""
+        self.folder_existed = bool(self.folder) and os.path.isdir(self.folder)
+        self.files = set(os.listdir(self.folder)) if self.folder_existed else set()
 
     def restore(self):
         import bpy
@@ -157,10 +166,22 @@ class Snapshot:
                 obj.hide_render = hidden
         if self.view_layer.material_override != self.override:
             self.view_layer.material_override = self.override
+        for obj, slots, custom in self.objects:
+            for sl, (link, mat) in zip(obj.material_slots, slots):
+                if sl.link != link:
+                    sl.link = link
+                if sl.material != mat:
+                    sl.material = mat
+            for k in [k for k in obj.keys() if k not in custom]:
+                del obj[k]
+            for k, v in custom.items():
+                if _plain(obj.get(k)) != v:
+                    obj[k] = v
         for c in _COLLECTIONS:  # data-blocks the failed writes created
             coll = getattr(bpy.data, c)
             for i in [i for i in coll if i.as_pointer() not in self.ids[c]]:
                 coll.remove(i)
+        self._remove_new_files()
         if self.report_path:
             try:
                 if self.report_before is None:
@@ -171,6 +192,29 @@ class Snapshot:
                         f.write(self.report_before)
             except OSError:  # the disk that failed the write may fail this too; the scene is what matters
                 pass
+
+
+    def _remove_new_files(self):
+        if not self.folder or not os.path.isdir(self.folder):
+            return
+        try:
+            for name in set(os.listdir(self.folder)) - self.files:
+                path = os.path.join(self.folder, name)
+                if os.path.isfile(path):
+                    os.remove(path)
+            if not self.folder_existed and not os.listdir(self.folder):
+                os.rmdir(self.folder)
+        except OSError:  # as for the report: the scene is what matters
+            pass
+
+
+def _plain(v):
+    """An ID property as plain Python (groups as dicts, arrays as lists), to compare and assign back."""
+    if hasattr(v, "to_dict"):
+        return v.to_dict()
+    if hasattr(v, "to_list"):
+        return v.to_list()
+    return v
 
 
 def atomic(finish):

@@ -324,6 +324,36 @@ def test_failed_texture_rebake_restores_the_previous_images(fresh, mod, monkeypa
     assert datablocks() == first
 
 
+@pytest.mark.parametrize("failing", ["save_image", "set_preview"])
+def test_failed_texture_bake_leaves_no_unwrap_file_or_preview(fresh, mod, monkeypatch, tmp_path, failing):
+    """Texture target with a UV unwrap made for the bake, EXR files saved to a folder and the
+    preview material: disk full while saving the second EXR (or a failure right after the preview
+    switched the material slots) leaves no UV map, image, file or switched slot behind."""
+    floor, lamp = lamp_over_floor()  # no UV maps: the bake unwraps them (RadiosityUV)
+    folder = tmp_path / "maps"
+    configure(selection="ALL", target="TEXTURE", texture_size=16, texture_unwrap="SMART",
+              texture_output="EXR_HALF", texture_folder=str(folder), use_preview_material=True)
+    before = datablocks()
+    if failing == "save_image":
+        calls = _fail_on_second(monkeypatch, mod("operators.writers"), "save_image")
+    else:
+        texture = mod("operators.texture")
+        real, calls = texture.set_preview, []
+
+        def switched_then_fails(*args, **kw):
+            real(*args, **kw)
+            calls.append(args)
+            raise DiskFull(28, "No space left on device")
+
+        monkeypatch.setattr(texture, "set_preview", switched_then_fails)
+    _bake_through_the_job(mod, "writing the bake failed")
+    assert calls, f"{failing} was not reached"
+    for me in (floor.data, lamp.data):
+        assert not me.uv_layers, [u.name for u in me.uv_layers]
+    assert not folder.exists() or not list(folder.iterdir())
+    assert datablocks() == before
+
+
 def test_undo_after_a_bake_restores_every_data_block(fresh):
     cornell()
     configure()
