@@ -87,11 +87,17 @@ class _Image:
         image.pixels.foreach_get(self.pixels)
         self.props = {k: image[k] for k in image.keys()}
         self.packed = image.packed_file is not None
+        self.generated = (image.source, (image.generated_width, image.generated_height), image.use_generated_float)
 
     def restore(self, alive):
         img = self.image
         if self.pointer not in alive:  # replaced by a new image: nothing left to restore into
             return
+        source, (gw, gh), gfloat = self.generated
+        now = (img.source, (img.generated_width, img.generated_height), img.use_generated_float)
+        if now != self.generated:  # the generated buffer the pixels go into (packing sets the source back)
+            img.source = "GENERATED"
+            img.generated_width, img.generated_height, img.use_generated_float = gw, gh, gfloat
         if tuple(img.size) != self.size:
             img.scale(*self.size)
         img.pixels.foreach_set(self.pixels)

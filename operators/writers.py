@@ -90,12 +90,10 @@ def write_image(name: str, size, rgba: np.ndarray, uv_names=None):
 
     w, h = size
     img = bpy.data.images.get(name)
-    if img is not None and (tuple(img.size) != (w, h) or not img.is_float):
-        bpy.data.images.remove(img)
-        img = None
     if img is None:
         img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
-    elif img.source != "GENERATED" or img.packed_file is not None:
+    elif (img.source != "GENERATED" or img.packed_file is not None or tuple(img.size) != (w, h)
+          or not img.is_float):  # in place, so materials using the image keep it
         img.source = "GENERATED"  # drop a previous file / packed copy before new pixels go in
         img.generated_width, img.generated_height, img.use_generated_float = w, h, True
     img[IMAGE_OWNER_KEY] = True

@@ -354,6 +354,25 @@ def test_failed_texture_bake_leaves_no_unwrap_file_or_preview(fresh, mod, monkey
     assert datablocks() == before
 
 
+def test_texture_rebake_at_another_size_keeps_the_image_and_its_users(fresh, mod, monkeypatch):
+    """A material uses the baked image; a re-bake at another size resizes that image in place (the
+    material keeps it), and a failed one puts the old size and pixels back."""
+    floor, lamp = _two_textured_meshes()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    img = bpy.data.images["floor_Radiosity"]
+    node = floor.data.materials[0].node_tree.nodes.new("ShaderNodeTexImage")
+    node.image = img
+    configure(selection="ALL", target="TEXTURE", texture_size=32)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert node.image == img and tuple(img.size) == (32, 32)
+    configure(selection="ALL", target="TEXTURE", texture_size=8)
+    before = datablocks()
+    _fail_on_second(monkeypatch, mod("operators.writers"), "write_image")
+    _bake_through_the_job(mod, "writing the bake failed")
+    assert node.image == img and tuple(img.size) == (32, 32)
+    assert datablocks() == before
+
+
 def test_undo_after_a_bake_restores_every_data_block(fresh):
     cornell()
     configure()
