@@ -373,6 +373,19 @@ def test_texture_rebake_at_another_size_keeps_the_image_and_its_users(fresh, mod
     assert datablocks() == before
 
 
+def test_failed_refined_output_leaves_no_object_and_unhides_nothing(fresh, mod, monkeypatch):
+    """Refined-mesh output hiding the originals: the second refined mesh fails after its attribute
+    was written: no refined object, mesh or collection is left, and the originals are as they were."""
+    lamp_over_floor()
+    configure(selection="ALL", output_mesh="REFINED", hide_original=True, face_budget=2000)
+    before = datablocks()
+    calls = _fail_on_second(monkeypatch, mod("operators.writers"), "write_color_attribute")
+    _bake_through_the_job(mod, "writing the bake failed")
+    assert len(calls) == 2
+    assert not [o.name for o in bpy.data.objects if o.name.endswith("_radiosity")]
+    assert datablocks() == before
+
+
 def test_undo_after_a_bake_restores_every_data_block(fresh):
     cornell()
     configure()
