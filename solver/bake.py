@@ -11,7 +11,7 @@ from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric
-from .cluster import build_clusters, enclosed_patches
+from .cluster import Clusters, build_clusters, enclosed_patches
 from .linking import initial_links, link_errors, refine
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
@@ -62,6 +62,7 @@ class Solution:
     psi: np.ndarray  # (2 leaves, channels) importance per leaf side
     direct: np.ndarray  # (elements, 2, channels) first-shot irradiance
     use_importance: bool
+    clusters: Clusters
     lights: list
     environment: np.ndarray
     channels: int
@@ -75,7 +76,7 @@ class Solution:
             rng = np.random.default_rng(self.settings.seed + 1)
             res = _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all,
                                self.hierarchy, self.transport, self.b, self.psi, self.direct,
-                               self.use_importance, self.lights, self.environment, caster, rng,
+                               self.use_importance, self.clusters, self.lights, self.environment, caster, rng,
                                self.channels, rep, report)
             return tuple(np.where(broken[:, None], 0.0, x) for x in res)
         finally:
@@ -425,7 +426,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         # final gather at the bake points
         rep.status("gather", f"final gather at {len(points.positions)} points", 0.7)
         res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct,
-                           hits is not None,
+                           hits is not None, clusters,
                            lights, env, caster, rng, channels, rep, report)
         report.add_stage("gather")
     finally:
@@ -434,12 +435,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
     solution = Solution(scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
-                        hits is not None, lights, env, channels)
+                        hits is not None, clusters, lights, env, channels)
     combined, lighting = (np.where(broken[:, None], 0.0, x) for x in res)
     return BakeResult(combined, lighting, report.as_dict(), h, solution)
 
 
-def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, lights, env,
+def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, clusters, lights, env,
                  caster, rng, channels, rep, report):
     pos_in = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
     nrm_in = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
@@ -492,7 +493,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
     if len(g):
         b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
         irr[g] = gather_irradiance(p[g], nrm[g], h, b_node, caster, rng, rep,
-                                   lambda f: rep.progress("gather", 0.7 + 0.25 * f))
+                                   lambda f: rep.progress("gather", 0.7 + 0.25 * f), clusters)
         if lights or env.max() > 0:
             irr[g] += lightmod.direct_irradiance(p[g], nrm[g], lights, env, caster, rng, POINT_LIGHT_SAMPLES,
                                                  rep)[:, :channels]

@@ -13,29 +13,83 @@ from __future__ import annotations
 
 import numpy as np
 
+from .cluster import Clusters, sample_ends
 from .formfactor import point_polygon
 from .hierarchy import Hierarchy, children_of, sample_triangles
 
 NEAR = 0.5  # open an element whose size exceeds this fraction of its distance
-MAX_VIRTUAL_DEPTH = 3  # extra splits of a partly visible leaf (4**3 sub-triangles)
+MAX_VIRTUAL_DEPTH = 4  # extra splits of a partly visible leaf (4**4 sub-triangles)
 RAYS = 4
 SMALL = 2e-3  # sources below this share of a point's unoccluded total get one shadow ray
 POINT_BLOCK = 128
+NEAR_CLUSTER = 0.2  # a cluster smaller than this fraction of its distance counts as one source
+CLUSTER_RAYS = 4  # shadow rays from a point to a far cluster (stratified over its members)
+CORNER_BARY = np.array([[0.98, 0.01, 0.01], [0.01, 0.98, 0.01], [0.01, 0.01, 0.98]])
 
 
-def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, reporter=None, on_progress=None):
-    """(P, C) irradiance at points (P,3) on the side of normals (P,3) from patch radiosity b_node (2N, C)."""
+def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, caster, rng, out):
+    """Descend the cluster tree for points idx: far clusters add their formula contribution
+    to out; returns (point ids, root patch ids) of the input-triangle patches reached."""
+    top = cl.top
+    p_id = np.repeat(idx, len(top))
+    end = np.tile(top, len(idx))
+    done_p, done_patch = [], []
+    while len(p_id):
+        patch = end >= 0
+        done_p.append(p_id[patch])
+        done_patch.append(end[patch])
+        p_id, c = p_id[~patch], -1 - end[~patch]
+        bc = b_cluster[c]
+        p, n = points[p_id], normals[p_id]
+        d = cl.centre[c] - p
+        r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        d /= r[:, None]
+        beta = np.arcsin(np.minimum(cl.radius[c] / r, 1.0))
+        cos_p = np.einsum("nc,nc->n", n, d)
+        cos_c = -np.einsum("nc,nc->n", cl.normal[c], d)
+        theta_p = np.arccos(np.clip(cos_p, -1, 1))
+        theta_c = np.arccos(np.clip(cos_c, -1, 1))
+        # nothing of the cluster is in front of the point, or no member faces it
+        unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | (bc.max(axis=1) <= 0)
+        far = (cl.radius[c] < NEAR_CLUSTER * r) & (theta_p + beta < np.pi / 2) & \
+            (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen
+        f = np.where(far, cl.area[c] * np.maximum(cos_p, 0) * np.maximum(cos_c, 0) / (np.pi * r * r), 0.0)
+        fi = np.flatnonzero(far)
+        if len(fi):
+            targets, t_nrm = sample_ends(h, cl, -1 - c[fi], np.zeros(len(fi), np.int8), CLUSTER_RAYS, rng)
+            ok = caster.visible(np.repeat(p[fi], CLUSTER_RAYS, 0), targets.reshape(-1, 3),
+                                np.repeat(n[fi], CLUSTER_RAYS, 0), t_nrm.reshape(-1, 3))
+            vis = ok.reshape(-1, CLUSTER_RAYS).mean(axis=1)
+            np.add.at(out, p_id[fi], (f[fi] * vis)[:, None] * bc[fi])
+        split = np.flatnonzero(~far & ~unseen)
+        p_id = np.repeat(p_id[split], 2)
+        end = np.stack([cl.child_a[c[split]], cl.child_b[c[split]]], 1).ravel()
+    if not done_p:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(done_p), np.concatenate(done_patch)
+
+
+def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, reporter=None, on_progress=None,
+                      clusters: Clusters | None = None):
+    """(P, C) irradiance at points (P,3) on the side of normals (P,3) from patch radiosity b_node
+    (element patches 2N, then one row per cluster). With clusters, the traversal starts at the
+    top of the cluster tree, so far-away groups of triangles cost one formula and a few rays."""
     n_pts = len(points)
     channels = b_node.shape[1]
     out = np.zeros((n_pts, channels))
-    bright = b_node.max(axis=1) > 0
+    bright = b_node[:2 * len(h)].max(axis=1) > 0
     # roots that emit or reflect anything on either side
     roots = np.flatnonzero(bright[0:2 * h.n_roots:2] | bright[1:2 * h.n_roots:2])
     size = h.size
     for a in range(0, n_pts, POINT_BLOCK):
         idx = np.arange(a, min(n_pts, a + POINT_BLOCK))
-        p_id = np.repeat(idx, len(roots))
-        e_id = np.tile(roots, len(idx))
+        if clusters is None:
+            p_id = np.repeat(idx, len(roots))
+            e_id = np.tile(roots, len(idx))
+            want = np.full(len(e_id), -1)
+        else:
+            p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], caster, rng, out)
+            e_id, want = patch // 2, patch % 2
         tri = h.tri[e_id]
         depth = np.zeros(len(e_id), dtype=np.int8)
         first = True
@@ -46,7 +100,8 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             c = tri.mean(axis=1)
             side = (np.einsum("nc,nc->n", p - c, h.normal[e_id]) < 0).astype(np.int64)
             b = b_node[2 * e_id + side]
-            live = ahead & (b.max(axis=1) > 0)
+            # a patch reached through a cluster stands for one side only
+            live = ahead & (b.max(axis=1) > 0) & ((want < 0) | (want == side))
             p_id, e_id, tri, depth, b, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, b, p, n, c, side))
             dist = np.linalg.norm(c - p, axis=1)
             real_kids = (depth == 0) & (h.child[e_id] >= 0)
@@ -61,15 +116,22 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
                 first = False
             small = contrib < SMALL * total[p_id - a]
             vis = np.ones(len(p_id))
-            for ti, rays in ((np.flatnonzero(test & ~small), RAYS), (np.flatnonzero(test & small), 1)):
+            mixed = np.zeros(len(p_id), dtype=bool)
+            for ti, rays, probes in ((np.flatnonzero(test & ~small), RAYS, CORNER_BARY),
+                                     (np.flatnonzero(test & small), 1, CORNER_BARY[:0])):
                 if len(ti) == 0:
                     continue
                 side_n = h.normal[e_id[ti]] * (1.0 - 2.0 * side[ti])[:, None]  # the source's side facing p
-                targets = sample_triangles(tri[ti], rays, rng)
-                ok = caster.visible(np.repeat(p[ti], rays, 0), targets.reshape(-1, 3), np.repeat(n[ti], rays, 0),
-                                    np.repeat(side_n, rays, 0))
-                vis[ti] = ok.reshape(-1, rays).mean(axis=1)
-            partial = test & ~small & (vis > 0) & (vis < 1)
+                # stratified random targets estimate the visible share; rays to points near the
+                # corners find shadow edges that the random ones happen to miss
+                targets = np.concatenate([sample_triangles(tri[ti], rays, rng),
+                                          np.einsum("qk,nkc->nqc", probes, tri[ti])], axis=1)
+                m = targets.shape[1]
+                ok = caster.visible(np.repeat(p[ti], m, 0), targets.reshape(-1, 3), np.repeat(n[ti], m, 0),
+                                    np.repeat(side_n, m, 0)).reshape(-1, m)
+                vis[ti] = ok[:, :rays].mean(axis=1)
+                mixed[ti] = ok.any(axis=1) & ~ok.all(axis=1)
+            partial = test & ~small & mixed
             open_virtual = partial & ~real_kids & (depth < MAX_VIRTUAL_DEPTH)
             open_virtual |= test & near & ~real_kids & (depth < 1)
             open_kids = open_real | (partial & real_kids)
@@ -83,6 +145,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             tri = np.concatenate([h.tri[kid_ids], children_of(tri[vk]).reshape(-1, 3, 3)])
             e_id = np.concatenate([kid_ids, np.repeat(e_id[vk], 4)])
             depth = np.concatenate([np.zeros(4 * len(rk), np.int8), np.repeat(depth[vk] + 1, 4).astype(np.int8)])
+            want = np.full(len(p_id), -1)
         if reporter is not None:
             reporter.check()
         if on_progress is not None:

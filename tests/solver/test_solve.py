@@ -46,8 +46,9 @@ def test_adjoint_identity():
 
 
 def test_blocker_hides_half_the_emitter():
-    """An opaque square under half of an emitter: irradiance below it is the form factor
-    to the other half alone (exact contour), within 2 % (shadow-ray stratification)."""
+    """An opaque square under half of an emitter: irradiance below it is the exact form factor
+    to the part of the emitter the blocker's edge leaves visible from each point (the edge
+    projects to x = px + (0.5 - px) / 0.9 on the emitter), within 2 % (shadow-ray stratification)."""
     b = Builder()
     b.grid((0, 0, 1.0), (0, 1, 0), (1, 0, 0), n=1, rho=(0, 0, 0), emit=(1.0, 1.0, 1.0))  # faces down
     b.grid((0, 0, 0.9), (0.5, 0, 0), (0, 1, 0), n=1, rho=(0, 0, 0))  # blocker under the x < 0.5 half
@@ -56,8 +57,9 @@ def test_blocker_hides_half_the_emitter():
     pts = np.array([[0.25, 0.5, 0.0], [0.4, 0.3, 0.0]])
     tri = np.full(2, len(s.triangles) - 1)
     r = bake(s, BakePoints(pts, np.tile([0, 0, 1.0], (2, 1)), tri), Settings(use_importance=False))
-    open_half = np.array([[0.5, 0, 1.0], [1, 0, 1.0], [1, 1, 1.0], [0.5, 1, 1.0]])
-    f = point_polygon(pts, np.tile([0, 0, 1.0], (2, 1)), np.broadcast_to(open_half, (2, 4, 3)))
+    edge = pts[:, 0] + (0.5 - pts[:, 0]) / 0.9
+    seen = np.stack([np.stack([[e, 0, 1.0], [1, 0, 1.0], [1, 1, 1.0], [e, 1, 1.0]]) for e in edge])
+    f = point_polygon(pts, np.tile([0, 0, 1.0], (2, 1)), seen)
     np.testing.assert_allclose(r.lighting[:, 0], f, rtol=0.02)
 
 
