@@ -3,9 +3,9 @@
 
 For every scene: baked values are finite and non-negative; the total power the surfaces reflect
 (on the solved hierarchy) never exceeds emitted / (1 - rho_max), the issue's bar (physics gives
-rho_max / (1 - rho_max); the solver gains up to 0.35 % in closed rooms, see test_stability's
-test_stiff_enclosure_lit_by_one_patch, so the tighter bound fails at rho near 1); and with a
-camera the adjoint identity <E, Psi> = <R, B> holds to 1e-6 (the CG tolerance is 1e-11).
+rho_max / (1 - rho_max); test_stability's test_stiff_enclosure_lit_by_one_patch pins the power
+balance of a closed room to 0.1 %); and with a camera the adjoint identity <E, Psi> = <R, B>
+holds to 1e-6 (the CG tolerance is 1e-11).
 
 `make test` runs a fixed, derandomised handful of examples (profile "ci"); `make fuzz` runs many
 more with fresh randomness (profile "fuzz", HYPOTHESIS_PROFILE=fuzz).

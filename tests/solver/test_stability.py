@@ -115,19 +115,13 @@ LINE_XY = np.column_stack([np.linspace(0.05, 0.95, 19), np.full(19, 0.5)])
 
 # -- stiff -----------------------------------------------------------------------------------------
 
-_GAIN = ("measured: total radiosity power 1.0035 x emitted / (1 - rho) at rho 0.99 and 0.999 (1.0008 at 0.9); "
-         "at 0.999 the reflected power then exceeds the issue's bound emitted / (1 - rho_max). Likely cause: "
-         "scaling each receiver's reflectance to close its form-factor row does not conserve energy exactly "
-         "(solver core)")
-
-
-@pytest.mark.parametrize("rho", [0.9, pytest.param(0.99, marks=pytest.mark.xfail(strict=False, reason=_GAIN)),
-                                 pytest.param(0.999, marks=pytest.mark.xfail(strict=False, reason=_GAIN))])
+@pytest.mark.parametrize("rho", [0.9, 0.99, 0.999])
 def test_stiff_enclosure_lit_by_one_patch(rho, record_property):
     """A closed box of reflectance rho lit by one emitting quarter of its floor (unlike the uniform
     furnace, where Jacobi-preconditioned CG is exact in one step, the solve has to work): no
     light escapes, so the total radiosity power is exactly the emitted power / (1 - rho), within
-    0.1 % (the furnace's bar) on the solved hierarchy. Every baked value is finite and positive,
+    0.1 % (the furnace's bar) on the solved hierarchy (measured: 1.000000 since the symmetric closure;
+    +0.35 % at 0.99 and 0.999 before it). Every baked value is finite and positive,
     and within 30 (1 - rho) of the walls' mean: the direct light (at most the lamp's radiance)
     is that small a part of a mean radiance of (1/24) / (1 - rho) when the lamp is 1/24 of the box."""
     import time
@@ -173,9 +167,10 @@ def test_scale_invariance_is_exact_for_power_of_two_scales():
         np.testing.assert_allclose(c, ref, rtol=1e-9, err_msg=f"scale {scale}")
 
 
-@pytest.mark.xfail(strict=False, reason="measured at error 0.05: per-point max 1.1 % (1e-3 m) and "
-                   "0.8 % (1e4 m) against 1 m, mean 0.2 %; scaling by 1.001 gives the same 1.1 %, so "
-                   "this is the refinement's sensitivity to float rounding, not an absolute epsilon")
+@pytest.mark.xfail(strict=False, reason="measured at error 0.05 (1a9de7d): per-point max 0.95 % (1e-3 m) and "
+                   "0.82 % (1e4 m) against 1 m, mean 0.3 %; scaling by 1.001 gives the same 0.99 %, so this "
+                   "is the bake's sensitivity to float rounding (per-point spread across seeds 1.3 %), not an "
+                   "absolute epsilon (solver core)")
 def test_scale_invariance_millimetre_and_ten_kilometre():
     """The same room at 1e-3 m and 1e4 m: baked radiance per point within 0.5 % (the issue's bar)."""
     out = {}
@@ -221,7 +216,7 @@ def test_emitters_spanning_eight_decades_in_one_scene():
       steps of 1e4 x 6e-8 = 6e-4, several times its values.
     - Refined: effort follows power (the error is relative to the whole scene's response), so
       the dim boxes keep coarser elements; each stays within 10 % of the same box baked alone
-      (measured 5-8 %, the brightest 1 %). No NaN, nothing < 0 anywhere."""
+      (measured 6.6-7.2 %, the brightest 1.2 %). No NaN, nothing < 0 anywhere."""
     strengths = np.array([1e-4, 1e-2, 1.0, 1e2, 1e4])
 
     def boxes(which, emit):
@@ -284,8 +279,8 @@ def _room_values(gap, holed):
     return r.lighting[below, 0], r
 
 
-@pytest.mark.xfail(strict=False, reason="measured: floor and lower walls +8.8 % brighter on average, "
-                   "+11.4 % at worst, than under the holed ceiling: the ceiling elements straddling the "
+@pytest.mark.xfail(strict=False, reason="measured (1a9de7d): floor and lower walls +9.5 % brighter on average, "
+                   "+11.2 % at worst, than under the holed ceiling: the ceiling elements straddling the "
                    "lamp outline are lit by its upper side and seen from the room (solver core)")
 def test_emitter_a_tenth_of_a_millimetre_below_the_ceiling():
     """A lamp 0.1 mm under the ceiling lights the ceiling above it, but that light is trapped
@@ -301,9 +296,9 @@ def test_emitter_a_tenth_of_a_millimetre_below_the_ceiling():
     assert np.abs(rel).max() < 0.03
 
 
-@pytest.mark.xfail(strict=False, reason="measured: the whole floor 1.4 to 4.0 % darker than the plain floor "
-                   "(mean -2.5 %), the overlapping quad 1.3 to 3.4 % darker: the room's interreflection "
-                   "drops when two faces share a plane (solver core; cause not isolated)")
+@pytest.mark.xfail(strict=False, reason="measured (1a9de7d): the whole floor 2.1 to 4.8 % darker than the "
+                   "plain floor (mean -3.8 %), the overlapping quad 2.6 to 4.2 % darker: the room's "
+                   "interreflection drops when two faces share a plane (solver core; cause not isolated)")
 def test_coplanar_overlapping_faces():
     """A second quad lying in the floor plane over half of the floor (same material): the floor's
     values, and the overlapping quad's at the same points, equal the plain floor's within 3 %
@@ -616,9 +611,9 @@ def test_mismatched_array_shapes_are_a_clear_error():
         bake(s, pts, Settings(**QUICK))
 
 
-_TINY_RHO_REASON = ("measured: <E,Psi> vs <R,B> differ by 1.5e-6 at rho 1e-6 and 7e-5 at rho 1e-8 (1e-10 at "
-                    "1e-3, 7e-8 at 1e-5): the SPD system's diagonal A/rho grows as rho falls, the CG stops at a "
-                    "relative residual of 1e-11 (solver core)")
+_TINY_RHO_REASON = ("measured (1a9de7d): <E,Psi> vs <R,B> differ by 1.0e-6 at rho 1e-6 and 5.8e-5 at rho 1e-8 "
+                    "(1.3e-10 at 1e-3, 3e-8 at 1e-5): the SPD system's diagonal A/rho grows as rho falls, the CG "
+                    "stops at a relative residual of 1e-11 (solver core)")
 
 
 @pytest.mark.parametrize("rho_lamp", [1e-3, 1e-5, pytest.param(1e-6, marks=pytest.mark.xfail(
