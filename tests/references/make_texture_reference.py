@@ -14,7 +14,7 @@ A 16k-sample image bake of 7 x 256^2 texels would take about 7 hours of both cor
 (~2e5 samples/s), and the cores are shared; hence the default of 2 x 128 samples.
 
 Stores: object_names (K,), size, for each object ``<name>_combined`` (H, W, 3) the mean and
-``<name>_noise`` (H, W, 3) half the difference, float32 (row y = image row from the bottom, as
+``<name>_noise`` (H, W, 3) half the difference, float16 (row y = image row from the bottom, as
 bpy pixels), ``<name>_mask`` (H, W) bool (texels both bakes wrote), ``<name>_uv`` (L, 2) the
 corner UVs used; params (JSON string: samples, seeds, seconds, settings, measured noise).
 """
@@ -119,8 +119,8 @@ def main(argv=None):
         mean, half = 0.5 * (a + b), 0.5 * (a - b)
         sig = rel_rms(mean + half, mean, mask & (mean.mean(axis=2) > 0.05 * mean.mean(axis=2)[mask].mean()))
         noise[n] = {"texels": int(mask.sum()), "reference_noise": sig, "mask_mismatch": int((ma != mb).sum())}
-        data[f"{n}_combined"] = mean.astype(np.float32)
-        data[f"{n}_noise"] = half.astype(np.float32)
+        data[f"{n}_combined"] = mean.astype(np.float16)  # 5e-4 precision, far below the texel noise
+        data[f"{n}_noise"] = half.astype(np.float16)
         data[f"{n}_mask"] = mask
         data[f"{n}_uv"] = uvs[n].astype(np.float32)
         print(f"{n:12s} texels {mask.sum():6d}  reference noise {sig * 100:.2f} % "

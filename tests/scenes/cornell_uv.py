@@ -53,6 +53,7 @@ def lightmap_error(ours, ref, noise, mask):
     texels of mask brighter than 5 % of the reference's mean in ours or the reference (the
     floor under the blocks is black in both). noise: (H, W, 3) with the same noise as ref (half
     the difference of its two seeds), subtracted in quadrature: raw^2 = error^2 + noise^2."""
+    ours, ref, noise = (np.asarray(a, dtype=np.float64) for a in (ours, ref, noise))
     floor = 0.05 * ref[mask].mean()
     m = mask & (np.maximum(ours.mean(axis=2), ref.mean(axis=2)) > floor)
     den = np.maximum(ours[m], floor)
