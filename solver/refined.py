@@ -22,6 +22,7 @@ All positions are world space, metres. No bpy.
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 from dataclasses import dataclass
@@ -279,8 +280,8 @@ class _Shading:
     faces meeting at a crease get their own.
     """
 
-    def __init__(self, result, kept_all, corner_normals, n_lat, on_event, cancel):
-        self.result, self.kept_all = result, kept_all
+    def __init__(self, solution, kept_all, corner_normals, n_lat, on_event, cancel):
+        self.solution, self.kept_all = solution, kept_all
         self.corner_normals, self.n_lat = corner_normals, n_lat
         self.on_event, self.cancel = on_event, cancel
         self.names = np.zeros((0, 7), dtype=np.int64)
@@ -301,7 +302,7 @@ class _Shading:
         if len(miss):
             r = roots[first[miss]]
             pts = BakePoints(positions=pos[first[miss]], normals=nrm[first[miss]], triangles=self.kept_all[r])
-            c, li = self.result.evaluate(pts, self.on_event, self.cancel)
+            c, li = self.solution.evaluate(pts, self.on_event, self.cancel)
             hit[miss] = len(self.names) + np.arange(len(miss))
             self.names = np.concatenate([self.names, uniq[miss]])
             self.combined = np.concatenate([self.combined, c])
@@ -433,7 +434,11 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
         if cn is not None:
             k = to_kept[np.asarray(tri_ids, dtype=np.int64)]
             kn[k[k >= 0]] = np.asarray(cn, dtype=np.float64)[k >= 0]
-    shading = _Shading(result, kept_all, kn, n_lat, on_event, cancel)
+    # every vertex is gathered, also where the solver would use patch values: the mesh is geometry
+    # that may be looked at from anywhere, and a leaf too small to catch a camera ray has zero
+    # importance even in the middle of the view
+    gatherer = dataclasses.replace(sol, use_importance=False)
+    shading = _Shading(gatherer, kept_all, kn, n_lat, on_event, cancel)
     value = "combined" if quantity == "COMBINED" else "lighting"
     split_rounds = 0
     splits = 0

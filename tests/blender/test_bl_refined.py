@@ -158,14 +158,14 @@ def test_refined_floor_shows_the_shadow_where_the_camera_looks(fresh):
     err = np.abs(fine - truth).max() / peak
     print(f"profile across the shadow: max |error| {err:.2%} of the peak (original mesh: {coarse:.1%}), "
           f"rms {np.sqrt(np.mean((fine - truth) ** 2)) / peak:.2%}; {len(me.polygons)} faces")
-    # a tenfold improvement is what separates showing the shadow from not showing it (measured 4.9 %
-    # against 82 %); the 5 % bar is the next test's
+    # a tenfold improvement is what separates showing the shadow from not showing it (measured
+    # 1.87 % against 72.7 %); the 5 % bar is the next test's
     assert err < coarse / 10
 
     # importance: the shadow in view is meshed finer than its twin no camera needs (measured at
-    # cf67ad9: 3546 faces with the centroid in view, 1479 outside, with 28 % of the floor's area in
-    # view; the twin's half holds 27 % of the seen half's faces: the solver's own leaves, which the
-    # refined mesh keeps, and no further splits, as its importance is zero)
+    # add277c: 3777 faces with the centroid in view, 911 outside, with 28 % of the floor's area in
+    # view; the twin's half holds the solver's own leaves, which the refined mesh keeps, and no
+    # further splits, as its importance is zero)
     cx = np.array([world_to_camera_view(bpy.context.scene, cam, Vector(c)) for c in tris.mean(axis=1)])
     inside = (cx[:, 0] >= 0) & (cx[:, 0] <= 1) & (cx[:, 1] >= 0) & (cx[:, 1] <= 1) & (cx[:, 2] > 0)
     print(f"faces inside the view {inside.sum()}, outside {(~inside).sum()}")
@@ -178,17 +178,14 @@ def test_refined_floor_shows_the_shadow_where_the_camera_looks(fresh):
     assert len(floor.data.polygons) == 1 and len(floor.data.vertices) == 4  # the original is untouched
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "not reliably met: measured 4.87 % of the peak at cf67ad9 and 8.0 % with the solver work in "
-    "progress beside it (rms 2.1 %); the final gather's own error at penumbra points, not the mesh: "
-    "on the solver level, against the same analytic profile, single gathered points are off by up to "
-    "14 % (rms 3 %), and averaging 8 seeds only brings the rms to 1.9 % (a systematic part)"))
 def test_refined_floor_profile_within_five_percent_of_the_peak(fresh):
     shadow_scene()
     truth = np.array([analytic_lighting(x, y) for x, y in PROFILE])
     bake_floor("REFINED")
     fine, _ = profile_of(bpy.data.objects["Floor_radiosity"])
     # the bar: the vertex colours follow the analytic profile within 5 % of its peak
+    # (measured at add277c: 1.87 %, rms 0.49 %; before the final gather's rework in 854a235 it was
+    # 4.9 % to 8 %, its own error at penumbra points)
     assert np.abs(fine - truth).max() < 0.05 * truth.max()
 
 
