@@ -9,6 +9,7 @@
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
 #   make texture-reference  the Cycles image-bake reference of the Cornell lightmaps (~1 h of 2 cores)
 #   make bench-texture the 1024^2 Cornell floor lightmap vs Cycles' image bake (docs/benchmarks.md)
+#   make test-lightmaps the lightmap tests including the slow Cornell one against Cycles
 #   make fuzz          the property tests over random scenes with many examples (FUZZ_EXAMPLES)
 
 PYTHON ?= python3.11
@@ -78,9 +79,12 @@ bench: venv
 clean:
 	rm -rf dist out tests/.cache
 
-.PHONY: texture-reference bench-texture
+.PHONY: texture-reference bench-texture test-lightmaps
 texture-reference: venv
 	$(PY) tests/references/make_texture_reference.py
+
+test-lightmaps: venv wheels
+	RADIOSITY_SLOW_TESTS=1 $(PY) -m pytest tests/blender/test_bl_texture.py -s
 
 bench-texture: venv wheels
 	$(PY) tests/benchmarks/bench_texture.py
