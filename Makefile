@@ -5,6 +5,7 @@
 #   make build         validate the manifest and build dist/radiosity_bake-<ver>-<platform>.zip
 #   make wheels        download the embreex wheels the manifest lists into wheels/
 #   make bench-solver  the solver benchmark
+#   make bench-scale   time and peak memory vs triangle count (SCALE_ARGS="--sizes 1 2 4 8 --cells 16")
 #   make bench         error vs time against Cycles (docs/benchmarks.md); BENCH_ARGS=--quick for a smoke run
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
 #   make texture-reference  the Cycles image-bake reference of the Cornell lightmaps (~1 h of 2 cores)
@@ -69,6 +70,10 @@ fuzz: venv
 
 bench-solver: venv
 	$(PY) tests/benchmarks/bench_solver.py
+
+.PHONY: bench-scale
+bench-scale: venv
+	$(PY) tests/benchmarks/bench_scale.py $(SCALE_ARGS)
 
 .PHONY: bench
 BENCH_ARGS ?= --docs

@@ -273,9 +273,11 @@ def _reach(offset, m, n_other, r_other, t_other):
     return np.einsum("nc,nc->n", offset, m) + t_other * np.abs(c) + r_other * np.sqrt(np.maximum(1 - c * c, 0))
 
 
-def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng):
+def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng, cum=None):
     """(N, count, 3) area-uniform points on link ends (on a random member patch of a cluster)
-    and (N, count, 3) the side-facing normals there."""
+    and (N, count, 3) the side-facing normals there. `cum` (P + 1,) replaces the running area
+    along the tree order with another weight (the final gather samples members by flux)."""
+    cum = cl.cum_area if cum is None else cum
     from .hierarchy import sample_triangles
 
     is_c = e < 0
@@ -284,12 +286,14 @@ def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count:
     tri_id = np.repeat(np.where(is_c, 0, e), count)
     side = np.repeat(s, count).astype(np.int64)
     if is_c.any():
-        lo_a = cl.cum_area[cl.lo[c]]
-        hi_a = cl.cum_area[cl.hi[c]]
+        lo_a = cum[cl.lo[c]]
+        hi_a = cum[cl.hi[c]]
         # stratified along the tree order, which is spatially coherent
         strata = (np.arange(count) + rng.random((n, count))) / count
         u = lo_a[:, None] + strata * (hi_a - lo_a)[:, None]
-        k = np.clip(np.searchsorted(cl.cum_area, u.ravel(), side="right") - 1, 0, len(cl.order) - 1)
+        k = np.clip(np.searchsorted(cum, u.ravel(), side="right") - 1, 0, len(cl.order) - 1)
+        # zero-weight members are never chosen: keep each sample inside its cluster's range
+        k = np.clip(k, np.repeat(cl.lo[c], count), np.repeat(cl.hi[c] - 1, count))
         member = np.repeat(is_c, count)
         tri_id = np.where(member, cl.order[k] // 2, tri_id)
         side = np.where(member, cl.order[k] % 2, side)

@@ -22,12 +22,12 @@ MAX_VIRTUAL_DEPTH = 4  # extra splits of a partly visible leaf (4**4 sub-triangl
 RAYS = 4
 SMALL = 2e-3  # sources below this share of a point's unoccluded total get one shadow ray
 POINT_BLOCK = 128
-NEAR_CLUSTER = 0.2  # a cluster smaller than this fraction of its distance counts as one source
+NEAR_CLUSTER = 0.1  # a cluster smaller than this fraction of its distance counts as one source
 CLUSTER_RAYS = 4  # shadow rays from a point to a far cluster (stratified over its members)
 CORNER_BARY = np.array([[0.98, 0.01, 0.01], [0.01, 0.98, 0.01], [0.01, 0.01, 0.98]])
 
 
-def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, caster, rng, out):
+def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, cum_flux, caster, rng, out):
     """Descend the cluster tree for points idx: far clusters add their formula contribution
     to out; returns (point ids, root patch ids) of the input-triangle patches reached."""
     top = cl.top
@@ -53,14 +53,24 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, c
         unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | (bc.max(axis=1) <= 0)
         far = (cl.radius[c] < NEAR_CLUSTER * r) & (theta_p + beta < np.pi / 2) & \
             (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen
-        f = np.where(far, cl.area[c] * np.maximum(cos_p, 0) * np.maximum(cos_c, 0) / (np.pi * r * r), 0.0)
         fi = np.flatnonzero(far)
         if len(fi):
-            targets, t_nrm = sample_ends(h, cl, -1 - c[fi], np.zeros(len(fi), np.int8), CLUSTER_RAYS, rng)
-            ok = caster.visible(np.repeat(p[fi], CLUSTER_RAYS, 0), targets.reshape(-1, 3),
-                                np.repeat(n[fi], CLUSTER_RAYS, 0), t_nrm.reshape(-1, 3))
-            vis = ok.reshape(-1, CLUSTER_RAYS).mean(axis=1)
-            np.add.at(out, p_id[fi], (f[fi] * vis)[:, None] * bc[fi])
+            # a far cluster is one source, estimated without its centre: member points drawn by
+            # flux (area x radiosity), irradiance = total flux x mean of kernel x visibility
+            cf = c[fi]
+            total = cum_flux[cl.hi[cf]] - cum_flux[cl.lo[cf]]
+            x, nx = sample_ends(h, cl, -1 - cf, np.zeros(len(fi), np.int8), CLUSTER_RAYS, rng, cum_flux)
+            pr = np.repeat(p[fi], CLUSTER_RAYS, 0)
+            nr = np.repeat(n[fi], CLUSTER_RAYS, 0)
+            x, nx = x.reshape(-1, 3), nx.reshape(-1, 3)
+            d = x - pr
+            d2 = np.maximum(np.einsum("nc,nc->n", d, d), 1e-300)
+            kern = np.maximum(np.einsum("nc,nc->n", nr, d), 0) * np.maximum(-np.einsum("nc,nc->n", nx, d), 0) \
+                / (np.pi * d2 * d2)
+            ok = caster.visible(pr, x, nr, nx)
+            e = total * (kern * ok).reshape(-1, CLUSTER_RAYS).mean(axis=1)
+            colour = bc[fi] / np.maximum(bc[fi].mean(axis=1, keepdims=True), 1e-300)
+            np.add.at(out, p_id[fi], e[:, None] * colour)
         split = np.flatnonzero(~far & ~unseen)
         p_id = np.repeat(p_id[split], 2)
         end = np.stack([cl.child_a[c[split]], cl.child_b[c[split]]], 1).ravel()
@@ -81,6 +91,9 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
     # roots that emit or reflect anything on either side
     roots = np.flatnonzero(bright[0:2 * h.n_roots:2] | bright[1:2 * h.n_roots:2])
     size = h.size
+    if clusters is not None:
+        flux = h.area[clusters.order // 2] * np.maximum(b_node[clusters.order], 0).mean(axis=1)
+        cum_flux = np.concatenate([[0.0], np.cumsum(flux)])
     for a in range(0, n_pts, POINT_BLOCK):
         idx = np.arange(a, min(n_pts, a + POINT_BLOCK))
         if clusters is None:
@@ -88,7 +101,8 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             e_id = np.tile(roots, len(idx))
             want = np.full(len(e_id), -1)
         else:
-            p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], caster, rng, out)
+            p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], cum_flux, caster,
+                                        rng, out)
             e_id, want = patch // 2, patch % 2
         tri = h.tri[e_id]
         depth = np.zeros(len(e_id), dtype=np.int8)
