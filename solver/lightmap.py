@@ -40,6 +40,7 @@ VISIBILITY_TOLERANCE = 0.1  # midpoint deviation of the visible share of the emi
 EMITTER_POINTS = 64  # fixed points on the emitters for the visible share
 FLOOR = 0.02  # deviations are relative to max(local value, FLOOR * mean value)
 MAX_LEVEL = 14
+CHUNK = 8192  # nodes gathered and shadow-tested at a time
 
 # node order in a sub-triangle: corners 0, 1, 2, then midpoints of edges 01, 12, 20
 _MID = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.5, 0.0, 0.5]])
@@ -273,17 +274,20 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
         rows = [r.tobytes() for r in uniq]
         idx = np.array([cache.index.get(r, -1) for r in rows], dtype=np.int64)
         new = np.flatnonzero(idx < 0)
-        if len(new):
-            sel = first[new]
+        for a in range(0, len(new), CHUNK):  # chunks: bounded memory, and cancel is checked often
+            part = new[a:a + CHUNK]
+            sel = first[part]
             sub = BakePoints(pts.positions[sel], pts.normals[sel], pts.triangles[sel])
             got = np.asarray(vals[sel] if vals is not None else gather(sub), dtype=np.float64).reshape(-1, 3)
             share = visible_share(sub, emitters, caster) if emitters is not None else np.ones(len(sel))
             base = sum(len(v) for v in values)
             values.append(got)
             shares.append(share)
-            for j, r in enumerate(new):
+            for j, r in enumerate(part):
                 cache.index[rows[r]] = base + j
-            idx[new] = base + np.arange(len(new))
+            idx[part] = base + np.arange(len(part))
+            if check is not None:
+                check()
         return idx[inv]
 
     if seed_points is not None and seed_values is not None and len(seed_points.positions):

@@ -310,3 +310,26 @@ def test_cornell_lightmaps_agree_with_a_cycles_image_bake(fresh):
           f"{sig * 100:.2f} %, corrected {total * 100:.2f} %; {rep['seconds']} s, {rep['texture']}\n  "
           + "\n  ".join(lines))
     assert total <= 0.02, lines
+
+
+def test_cancel_during_the_lightmap_stage_writes_nothing(fresh, mod):
+    """The modal path cancelled while the worker gathers lightmap nodes: no image, no UV map."""
+    job = mod("operators.job")
+    floor, lamp = lamp_over_floor(n=2, uv=True)
+    select_only(floor)
+    props = configure(target="TEXTURE", texture_size=512, texture_node_spacing=2.0)
+    images = sorted(i.name for i in bpy.data.images)
+    j = job.prepare(bpy.context, props)
+    j.start()
+    for _ in range(3000):
+        if any(ev.stage == "texture" for ev in j.poll()):
+            break
+        j.wait(0.01)
+    else:
+        pytest.fail("the lightmap stage never started")
+    j.cancel()
+    assert j.wait(20.0), "the lightmap stage did not honour the cancel token within 20 s"
+    assert j.cancelled
+    with pytest.raises(job.BakeError, match="cancelled"):
+        job.finish(bpy.context, props, j)
+    assert sorted(i.name for i in bpy.data.images) == images
