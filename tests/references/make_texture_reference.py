@@ -10,7 +10,7 @@ indirect, margin 0), with adaptive sampling and denoising off, clamps off and 64
 (tests/scenes/cornell_bpy.configure_cycles_reference). Two bakes of ``--samples`` each with
 different seeds (``--seed``, ``--seed2``): the reference is their mean, and half their
 difference has the same per-texel noise as that mean, so the reference states its own noise.
-A 16k-sample image bake of 7 x 256^2 texels would take about 7 hours of both cores here
+A 16k-sample image bake of its 424 548 covered texels would take about 10 hours of both cores here
 (~2e5 samples/s), and the cores are shared; hence the default of 2 x 128 samples.
 
 Stores: object_names (K,), size, for each object ``<name>_combined`` (H, W, 3) the mean and
