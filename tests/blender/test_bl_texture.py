@@ -165,6 +165,14 @@ def test_saved_exr_round_trips_its_floats(fresh, tmp_path):
         a, b = pixels(baked), pixels(back)
         assert a.shape == b.shape and a[..., :3].max() > 0
         np.testing.assert_allclose(b, a, rtol=tol, atol=1e-6 if tol else 0.0)
+        assert bpy.ops.radiosity.bake() == {"FINISHED"}  # our own file: re-baking overwrites it
+    foreign = tmp_path / "EXR_FULL" / "floor_Other.exr"
+    foreign.write_bytes(b"not ours")
+    configure(target="TEXTURE", texture_size=16, texture_output="EXR_FULL", texture_folder=str(tmp_path / "EXR_FULL"),
+              attribute_name="Other")
+    with pytest.raises(RuntimeError, match="Radiosity Bake did not write it"):
+        bpy.ops.radiosity.bake()
+    assert foreign.read_bytes() == b"not ours" and "floor_Other" not in bpy.data.images
 
 
 def srgb(x):
