@@ -475,7 +475,10 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
         side = (np.einsum("nc,nc->n", nrm[on], h.normal[leaf]) < 0).astype(np.int64)
         leaf_patch[on] = 2 * lpos[leaf] + side
         if use_imp:
-            gather[on] = psi[leaf_patch[on]].max(axis=1) > 0
+            # importance of the point's input-triangle side, not of its leaf: a leaf too small to
+            # catch a camera ray (and lit by no reflection) has zero importance yet is in view
+            psi_root = t.pull_sum(psi.max(axis=1))[2 * k[on] + side]
+            gather[on] = psi_root > 0
             # corners of one vertex are averaged into its colour (POINT domain): if the camera
             # needs any of them, gather them all
             at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1]

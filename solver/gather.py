@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cluster import Clusters, sample_ends
+from .cluster import Clusters
 from .formfactor import point_polygon
 from .hierarchy import Hierarchy, children_of, sample_triangles
 
@@ -27,7 +27,40 @@ CLUSTER_RAYS = 4  # shadow rays from a point to a far cluster (stratified over i
 CORNER_BARY = np.array([[0.98, 0.01, 0.01], [0.01, 0.98, 0.01], [0.01, 0.01, 0.98]])
 
 
-def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, cum_flux, caster, rng, out):
+class _LeafFlux:
+    """Leaf patches ordered as their input-triangle patches are in the cluster tree, with
+    their running flux (area x radiosity): a cluster's members' leaves are one contiguous
+    range, so points can be drawn by flux at leaf resolution (the bright rim of a ceiling
+    beside a lamp must not borrow the visibility of the rest of its triangle)."""
+
+    def __init__(self, h: Hierarchy, cl: Clusters, b_node):
+        leaves = h.leaves()
+        patch_leaf = np.concatenate([2 * leaves, 2 * leaves + 1])
+        root_patch = np.concatenate([2 * h.root[leaves], 2 * h.root[leaves] + 1])
+        pos = np.empty(len(cl.order), dtype=np.int64)
+        pos[cl.order] = np.arange(len(cl.order))
+        key = pos[root_patch]
+        sort = np.argsort(key, kind="stable")
+        self.patch = patch_leaf[sort]
+        flux = h.area[self.patch // 2] * np.maximum(b_node[self.patch], 0).mean(axis=1)
+        self.cum = np.concatenate([[0.0], np.cumsum(flux)])
+        self.start = np.searchsorted(key[sort], np.arange(len(cl.order) + 1))  # patch position -> first leaf
+
+    def sample(self, h: Hierarchy, lo, hi, count, rng):
+        """(N, count, 3) points and side normals drawn by flux from patch-order ranges [lo, hi), and
+        (N,) their total flux."""
+        a, b = self.start[lo], self.start[hi]
+        c0, c1 = self.cum[a], self.cum[b]
+        u = c0[:, None] + (np.arange(count) + rng.random((len(lo), count))) / count * (c1 - c0)[:, None]
+        k = np.searchsorted(self.cum, u.ravel(), side="right") - 1
+        k = np.clip(k, np.repeat(a, count), np.repeat(b - 1, count))
+        leaf_patch = self.patch[k]
+        pts = sample_triangles(h.tri[leaf_patch // 2][:, None].reshape(-1, 3, 3), 1, rng).reshape(len(lo), count, 3)
+        nrm = (h.normal[leaf_patch // 2] * (1.0 - 2.0 * (leaf_patch % 2))[:, None]).reshape(len(lo), count, 3)
+        return pts, nrm, c1 - c0
+
+
+def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, flux_table, caster, rng, out):
     """Descend the cluster tree for points idx: far clusters add their formula contribution
     to out; returns (point ids, root patch ids) of the input-triangle patches reached."""
     top = cl.top
@@ -58,8 +91,7 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, c
             # a far cluster is one source, estimated without its centre: member points drawn by
             # flux (area x radiosity), irradiance = total flux x mean of kernel x visibility
             cf = c[fi]
-            total = cum_flux[cl.hi[cf]] - cum_flux[cl.lo[cf]]
-            x, nx = sample_ends(h, cl, -1 - cf, np.zeros(len(fi), np.int8), CLUSTER_RAYS, rng, cum_flux)
+            x, nx, total = flux_table.sample(h, cl.lo[cf], cl.hi[cf], CLUSTER_RAYS, rng)
             pr = np.repeat(p[fi], CLUSTER_RAYS, 0)
             nr = np.repeat(n[fi], CLUSTER_RAYS, 0)
             x, nx = x.reshape(-1, 3), nx.reshape(-1, 3)
@@ -92,8 +124,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
     roots = np.flatnonzero(bright[0:2 * h.n_roots:2] | bright[1:2 * h.n_roots:2])
     size = h.size
     if clusters is not None:
-        flux = h.area[clusters.order // 2] * np.maximum(b_node[clusters.order], 0).mean(axis=1)
-        cum_flux = np.concatenate([[0.0], np.cumsum(flux)])
+        flux_table = _LeafFlux(h, clusters, b_node)
     for a in range(0, n_pts, POINT_BLOCK):
         idx = np.arange(a, min(n_pts, a + POINT_BLOCK))
         if clusters is None:
@@ -101,7 +132,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             e_id = np.tile(roots, len(idx))
             want = np.full(len(e_id), -1)
         else:
-            p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], cum_flux, caster,
+            p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], flux_table, caster,
                                         rng, out)
             e_id, want = patch // 2, patch % 2
         tri = h.tri[e_id]

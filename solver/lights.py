@@ -149,9 +149,12 @@ def _area(light: AreaLight, pts, nrm, caster, m, rng):
     # only the part of the light in front of the point contributes
     vis = caster.visible(np.repeat(pts[lit], m, 0), np.tile(targets, (len(lit), 1)), np.repeat(nrm[lit], m, 0),
                          np.tile(normal, (len(lit) * m, 1)))
-    infront = ((np.tile(targets, (len(lit), 1)) - np.repeat(pts[lit], m, 0)) * np.repeat(nrm[lit], m, 0)).sum(1) > 0
-    w = infront.reshape(-1, m)
-    frac = (vis.reshape(-1, m) & w).sum(1) / np.maximum(w.sum(1), 1)
+    # each sample weighs what it carries (cos at the point x cos at the light / r^2): the
+    # unoccluded integral is exact already, so this is the visible share of it
+    d = np.tile(targets, (len(lit), 1)) - np.repeat(pts[lit], m, 0)
+    d2 = np.maximum((d * d).sum(1), 1e-300)
+    w = (np.maximum((d * np.repeat(nrm[lit], m, 0)).sum(1), 0) * np.maximum(-(d @ normal), 0) / (d2 * d2)).reshape(-1, m)
+    frac = (vis.reshape(-1, m) * w).sum(1) / np.maximum(w.sum(1), 1e-300)
     e[lit] *= frac[:, None]
     return e
 
