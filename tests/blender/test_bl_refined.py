@@ -36,17 +36,26 @@ def quad(name, cx, z, half, mat, down=True):
     return ob
 
 
-def shadow_scene():
+def shadow_scene(lamp="MESH"):
     """An 8 x 4 m floor quad (two triangles) with, at x = -2 and x = +2, a 1 m emissive square 2 m up
-    and a black 0.6 m square 1 m up casting a 1.2 m umbra-and-penumbra on it. The camera sees only
-    the shadow at x = +2; nothing reflects (occluders and emitters are black), so the other half of
-    the floor is needed by no camera pixel."""
+    (or, lamp="AREA", a 1 m square Area light of the same radiance, power L pi A) and a black 0.6 m
+    square 1 m up casting a 1.2 m umbra-and-penumbra on it. The camera sees only the shadow at
+    x = +2; nothing reflects (occluders and emitters are black), so the other half of the floor is
+    needed by no camera pixel."""
     floor = grid_mesh("Floor", n=1, size=1.0, mat=material("grey", (0.5, 0.5, 0.5)), uv=True)
     floor.scale = (8.0, 4.0, 1.0)
     black = material("black", (0, 0, 0))
     glow = material("glow", (0, 0, 0), (1, 1, 1), EMIT)
     for cx in (-2.0, 2.0):
-        quad(f"lamp{cx:+.0f}", cx, LIGHT_Z, LIGHT_HALF, glow)
+        if lamp == "AREA":
+            data = bpy.data.lights.new(f"lamp{cx:+.0f}", "AREA")
+            data.shape, data.size = "SQUARE", 2 * LIGHT_HALF
+            data.energy = EMIT * np.pi * (2 * LIGHT_HALF) ** 2  # radiance P / (pi A), docs/cycles-units.md
+            ob = bpy.data.objects.new(f"lamp{cx:+.0f}", data)
+            ob.location = (cx, 0.0, LIGHT_Z)  # an area light shines along its -Z: down
+            bpy.context.scene.collection.objects.link(ob)
+        else:
+            quad(f"lamp{cx:+.0f}", cx, LIGHT_Z, LIGHT_HALF, glow)
         quad(f"occluder{cx:+.0f}", cx, OCC_Z, OCC_HALF, black)
     cam = add_camera((2.0, -2.2, 3.2), (2.0, 0.0, 0.0))
     bpy.context.view_layer.update()
@@ -178,8 +187,9 @@ def test_refined_floor_shows_the_shadow_where_the_camera_looks(fresh):
     assert len(floor.data.polygons) == 1 and len(floor.data.vertices) == 4  # the original is untouched
 
 
-def test_refined_floor_profile_within_five_percent_of_the_peak(fresh):
-    shadow_scene()
+@pytest.mark.parametrize("lamp", ["MESH", "AREA"])
+def test_refined_floor_profile_within_five_percent_of_the_peak(fresh, lamp):
+    shadow_scene(lamp)
     truth = np.array([analytic_lighting(x, y) for x, y in PROFILE])
     bake_floor("REFINED")
     fine, _ = profile_of(bpy.data.objects["Floor_radiosity"])
