@@ -101,12 +101,12 @@ def bake_and_compare(use_importance):
     return err
 
 
-# Measured 2026-12-13 with the solver at commit c3c9659 (2 cores): the tolerance is not met yet.
+# Measured 2026-12-13 07:00 UTC with the clustered solver (2 shared cores): the tolerance is not met yet.
 SOLVER_NOT_ACCURATE_YET = pytest.mark.xfail(
     strict=False,
-    reason="solver accuracy (measured 2026-12-13 at error 0.05): relative RMS 2.15 % (importance off, all "
-           "vertices, 157 s, 399k elements) and 4.1 % (importance on, camera-visible vertices; tall block "
-           "12.9 %); tolerance 2 %")
+    reason="solver accuracy (measured 2026-12-13 at error 0.05, clustered solver): relative RMS 2.29 % "
+           "(importance off, all vertices, 197 s, 384k elements; walls +3 to +4 % bias) and 3.9 % (importance "
+           "on, camera-visible vertices, 141 s; tall block 12.1 %); tolerance 2 %")
 
 
 @SOLVER_NOT_ACCURATE_YET
