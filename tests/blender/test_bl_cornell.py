@@ -109,12 +109,20 @@ SOLVER_NOT_ACCURATE_YET = pytest.mark.xfail(
            "on, camera-visible vertices, 141 s; tall block 12.1 %); tolerance 2 %")
 
 
+# Two full Cornell bakes take ~9 minutes on two cores and are known to miss the bar: they run
+# with `make test-cornell` (RADIOSITY_SLOW_TESTS=1), not in `make test`.
+SLOW = pytest.mark.skipif(not os.environ.get("RADIOSITY_SLOW_TESTS"),
+                          reason="slow (two Cornell bakes, ~9 min); run `make test-cornell`")
+
+
+@SLOW
 @SOLVER_NOT_ACCURATE_YET
 def test_cornell_view_independent_agrees_with_cycles(fresh):
     err = bake_and_compare(use_importance=False)
     assert err <= TOLERANCE
 
 
+@SLOW
 @SOLVER_NOT_ACCURATE_YET
 def test_cornell_with_importance_agrees_on_visible_vertices(fresh):
     err = bake_and_compare(use_importance=True)
