@@ -113,7 +113,10 @@ def _cg(apply_m, diag, rhs, x0, check=None):
     p = z.copy()
     rz = r @ z
     it = 0
-    res = np.linalg.norm(r) / norm_b
+    # converge in the preconditioned norm: rows with a huge diagonal (nearly black patches,
+    # A / rho) would otherwise dominate the plain residual and leave the others inexact
+    norm_pb = np.sqrt(max(rhs @ (rhs / diag), 1e-300))
+    res = np.sqrt(max(rz, 0.0)) / norm_pb
     while res > TOLERANCE and it < MAX_ITERATIONS:
         q = apply_m(p)
         pq = p @ q
@@ -123,11 +126,11 @@ def _cg(apply_m, diag, rhs, x0, check=None):
         x += alpha * p
         r -= alpha * q
         it += 1
-        res = np.linalg.norm(r) / norm_b
         if check is not None and it % 8 == 0:
             check()  # cancellation stays responsive during long stiff solves
         z = r / diag
         rz_new = r @ z
+        res = np.sqrt(max(rz_new, 0.0)) / norm_pb
         p = z + (rz_new / rz) * p
         rz = rz_new
     return x, it, res

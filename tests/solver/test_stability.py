@@ -611,17 +611,12 @@ def test_mismatched_array_shapes_are_a_clear_error():
         bake(s, pts, Settings(**QUICK))
 
 
-_TINY_RHO_REASON = ("measured (1a9de7d): <E,Psi> vs <R,B> differ by 1.0e-6 at rho 1e-6 and 5.8e-5 at rho 1e-8 "
-                    "(1.3e-10 at 1e-3, 3e-8 at 1e-5): the SPD system's diagonal A/rho grows as rho falls, the CG "
-                    "stops at a relative residual of 1e-11 (solver core)")
-
-
-@pytest.mark.parametrize("rho_lamp", [1e-3, 1e-5, pytest.param(1e-6, marks=pytest.mark.xfail(
-    strict=False, reason=_TINY_RHO_REASON)), pytest.param(1e-8, marks=pytest.mark.xfail(strict=False,
-                                                                                         reason=_TINY_RHO_REASON))])
+@pytest.mark.parametrize("rho_lamp", [1e-3, 1e-5, 1e-6, 1e-8])
 def test_adjoint_identity_with_a_nearly_black_surface(rho_lamp):
     """A lamp of reflectance rho_lamp in the lit room, seen by a camera: <E, Psi> = <R, B> to 1e-6
-    (test_solve's bar). Below 1e-9 a reflectance is treated as black (1/rho would overflow)."""
+    (test_solve's bar). Below 1e-9 a reflectance is treated as black (1/rho would overflow). The CG
+    converges in the preconditioned norm, so the huge diagonal A/rho of such a patch does not
+    swamp the others' residuals (with the plain norm: 1e-6 off at rho 1e-6, 6e-5 at 1e-8)."""
     b = lit_room(n=2)
     b.rho[-1] = (rho_lamp,) * 3
     s = b.scene(detectors=[camera((0.5, 0.1, 0.5), (0.5, 0.9, 0.4), res=(16, 16))])
