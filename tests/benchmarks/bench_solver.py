@@ -74,7 +74,7 @@ def main():
     s, pts, *_ = cornell_scene()
     cases.append(("Cornell box (importance on)", s, pts, Settings(use_importance=True)))
     cases.append(("Cornell box (importance off)", s, pts, Settings(use_importance=False)))
-    cells = 6 if args.quick else 12  # ~2k triangles: initial linking is O(k^2) until clustering (issue 7)
+    cells = 6 if args.quick else 12  # ~3.5k triangles (larger interiors: bench_scale.py)
     room = furnished_room(cells)
     cases.append((f"furnished room ({len(room.triangles)} tris)", room, vertex_points(room),
                   Settings(use_importance=True, error_threshold=0.02)))
