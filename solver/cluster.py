@@ -71,7 +71,7 @@ def enclosed_patches(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> n
     A cluster spreads received flux over its members per area, so it must not mix
     the inside of a closed object with the room around it: light would leak in.
     """
-    from .lights import _basis
+    from .lights import cosine_directions
 
     n = h.n_roots
     patch = np.arange(2 * n)
@@ -80,10 +80,7 @@ def enclosed_patches(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> n
     # one cosine-distributed direction per stratum, from a random point of the patch
     uv = (np.stack([np.arange(rays), rng.random(rays)], 1)[None] + rng.random((len(patch), rays, 2))) \
         * np.array([1.0 / rays, 1.0])
-    r, phi = np.sqrt(uv[..., 0]), 2 * np.pi * uv[..., 1]
-    u, v = _basis(nrm)
-    dirs = (r * np.cos(phi))[..., None] * u[:, None] + (r * np.sin(phi))[..., None] * v[:, None] \
-        + np.sqrt(np.maximum(0, 1 - uv[..., 0]))[..., None] * nrm[:, None]
+    dirs = cosine_directions(uv, nrm)
     from .hierarchy import sample_triangles
 
     start = sample_triangles(h.tri[tri], 1, rng)[:, 0]
@@ -273,11 +270,10 @@ def _reach(offset, m, n_other, r_other, t_other):
     return np.einsum("nc,nc->n", offset, m) + t_other * np.abs(c) + r_other * np.sqrt(np.maximum(1 - c * c, 0))
 
 
-def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng, cum=None):
+def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng):
     """(N, count, 3) area-uniform points on link ends (on a random member patch of a cluster)
-    and (N, count, 3) the side-facing normals there. `cum` (P + 1,) replaces the running area
-    along the tree order with another weight (the final gather samples members by flux)."""
-    cum = cl.cum_area if cum is None else cum
+    and (N, count, 3) the side-facing normals there."""
+    cum = cl.cum_area
     from .hierarchy import sample_triangles
 
     is_c = e < 0

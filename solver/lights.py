@@ -159,16 +159,24 @@ def _area(light: AreaLight, pts, nrm, caster, m, rng):
     return e
 
 
+def cosine_directions(uv: np.ndarray, nrm: np.ndarray) -> np.ndarray:
+    """(N, m, 3) cosine-distributed directions about normals nrm (N, 3) from unit-square samples
+    uv (m, 2), shared by all points, or (N, m, 2), one set per point."""
+    r, phi = np.sqrt(uv[..., 0]), 2 * np.pi * uv[..., 1]
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0, 1 - uv[..., 0]))], -1)
+    if local.ndim == 2:
+        local = local[None]
+    u, v = _basis(nrm)
+    return local[..., :1] * u[:, None] + local[..., 1:2] * v[:, None] + local[..., 2:] * nrm[:, None]
+
+
 def _environment(radiance, pts, nrm, caster, m, rng):
     """Uniform world: irradiance pi L times the cosine-weighted unoccluded fraction."""
     g = int(np.sqrt(m))
     m = g * g
     ij = np.stack(np.meshgrid(np.arange(g), np.arange(g)), -1).reshape(-1, 2)
     uv = (ij + rng.random((m, 2))) / g
-    r, phi = np.sqrt(uv[:, 0]), 2 * np.pi * uv[:, 1]
-    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0, 1 - uv[:, 0]))], 1)
-    u, v = _basis(nrm)
-    dirs = (local[None, :, :1] * u[:, None] + local[None, :, 1:2] * v[:, None] + local[None, :, 2:] * nrm[:, None])
+    dirs = cosine_directions(uv, nrm)
     esc = caster.escapes(np.repeat(pts, m, 0), dirs.reshape(-1, 3), np.repeat(nrm, m, 0))
     return np.pi * np.asarray(radiance)[None, :] * esc.reshape(-1, m).mean(axis=1)[:, None]
 
