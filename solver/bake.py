@@ -10,6 +10,7 @@ from . import lights as lightmod
 from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
+from .contact import Split, split_contacts
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric
 from .cluster import Clusters, build_clusters, enclosed_patches
 from .linking import initial_links, link_errors, refine
@@ -28,6 +29,7 @@ CHANGE_TO_ERROR = 3.0
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
 MIN_GROWTH = 1.2  # a round must grow leaves + links by this factor before its change counts
 ESCAPE_RAYS = 16
+EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
 CLOSURE_ITERATIONS = 60
 CLOSURE_TOLERANCE = 1e-7
@@ -66,11 +68,18 @@ class Solution:
     lights: list
     environment: np.ndarray
     channels: int
+    split: Split | None = None  # input triangles cut along contact outlines (tris_all are the pieces)
 
-    def evaluate(self, points: BakePoints, on_event=None, cancel=None):
+    def evaluate(self, points: BakePoints, on_event=None, cancel=None, pieces: bool = False):
+        """points.triangles index Scene.triangles, or with pieces=True this solution's tris_all."""
         rep = Reporter(on_event, cancel)
         report = RunReport(self.settings)
-        points, broken = _clean_points(points, self.v, rep, self.tris_all, self.to_kept >= 0)
+        if self.split is None or pieces:
+            points, broken = _clean_points(points, self.v, rep, self.tris_all, self.to_kept >= 0)
+        else:
+            points, broken = _clean_points(points, self.v, rep, self.split.input_triangles, self.split.input_usable)
+            points = BakePoints(points.positions, points.normals, self.split.settle(
+                self.split.locate(points.triangles, points.positions), points.positions))
         caster = RayCaster(self.v, self.tris_all[self.to_kept >= 0], self.settings.threads)
         try:
             rng = np.random.default_rng(self.settings.seed + 1)
@@ -238,6 +247,19 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     rep.status("export", "checking the scene", 0.0)
     v, tris_all, rho_all, emit_all, usable = _clean_scene(scene, rep)
     points, broken = _clean_points(points, v, rep, tris_all, usable)
+    split = split_contacts(v, tris_all, usable, prefer=emit_all.sum(axis=1))
+    if split is not None:
+        # from here on the triangles are the pieces; points move to the piece they lie in
+        v, tris_all = split.vertices, split.triangles
+        rho_all, emit_all = split.extend(rho_all), split.extend(emit_all)
+        usable = split.extend(usable) & (split.cover < 0)
+        points = BakePoints(points.positions, points.normals, split.settle(
+            split.locate(points.triangles, points.positions), points.positions))
+        report.contact_cuts = {"triangles": int(split.cut.sum()),
+                               "pieces": int(np.isin(split.parent, np.flatnonzero(split.cut)).sum()),
+                               "coincident": int((split.cover >= 0).sum())}
+        if (split.cover >= 0).any():
+            rep.warn("export", f"{int((split.cover >= 0).sum())} pieces of faces lying on other faces lit once")
     env = np.maximum(np.nan_to_num(np.asarray(scene.environment, dtype=np.float64)), 0.0)
     emits, lights = _emits(emit_all, usable, scene.lights, env)
     if not emits:
@@ -293,14 +315,24 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             return out
 
         def element_escape(ids):
-            """(n, 2) share of each side's cosine-weighted hemisphere that leaves the scene."""
+            """(n, 2) share of each side's cosine-weighted hemisphere that leaves the scene.
+
+            The closure scales every element's form factors to 1 - this, so an emitter's
+            estimate sets how much of its light the whole scene gets: emitters cast more rays."""
             out = np.zeros((len(ids), 2))
             q = len(QUAD_BARY)
-            pts = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[ids]).reshape(-1, 3)
-            for side, sign in ((0, 1.0), (1, -1.0)):
-                nrm = np.repeat(h.normal[ids] * sign, q, 0)
-                e = lightmod.direct_irradiance(pts, nrm, [], np.full(3, 1 / np.pi), caster, rng, ESCAPE_RAYS, rep)
-                out[:, side] = e[:, 0].reshape(len(ids), q).mean(axis=1)
+            # rays per point by the element's share of the emitted power: 16, 64, 256 or 1024
+            power = emit_t[h.root[ids]].sum(axis=1) * h.area[ids]
+            share = power / max(float((emit_t.sum(axis=1) * h.area[:h.n_roots]).sum()), 1e-300)
+            want = np.clip(EMITTER_ESCAPE_RAYS * share / q, ESCAPE_RAYS, 1024)
+            rays_of = ESCAPE_RAYS * 4 ** np.round(np.log(want / ESCAPE_RAYS) / np.log(4)).astype(int)
+            for rays in np.unique(rays_of):
+                sel = np.flatnonzero(rays_of == rays)
+                pts = np.einsum("qk,nkc->nqc", QUAD_BARY, h.tri[ids[sel]]).reshape(-1, 3)
+                for side, sign in ((0, 1.0), (1, -1.0)):
+                    nrm = np.repeat(h.normal[ids[sel]] * sign, q, 0)
+                    e = lightmod.direct_irradiance(pts, nrm, [], np.full(3, 1 / np.pi), caster, rng, int(rays), rep)
+                    out[sel, side] = e[:, 0].reshape(len(sel), q).mean(axis=1)
             return out
 
         rep.status("direct", "first shot from lights and world", 0.05)
@@ -435,7 +467,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
     solution = Solution(scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
-                        hits is not None, clusters, lights, env, channels)
+                        hits is not None, clusters, lights, env, channels, split)
     combined, lighting = (np.where(broken[:, None], 0.0, x) for x in res)
     return BakeResult(combined, lighting, report.as_dict(), h, solution)
 

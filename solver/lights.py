@@ -175,7 +175,9 @@ def _environment(radiance, pts, nrm, caster, m, rng):
     g = int(np.sqrt(m))
     m = g * g
     ij = np.stack(np.meshgrid(np.arange(g), np.arange(g)), -1).reshape(-1, 2)
-    uv = (ij + rng.random((m, 2))) / g
+    # jittered per point: one shared set would give every element the same error, and a
+    # scene-wide error in the escaping share moves the level of all light (closure)
+    uv = (ij[None] + rng.random((len(pts), m, 2))) / g
     dirs = cosine_directions(uv, nrm)
     esc = caster.escapes(np.repeat(pts, m, 0), dirs.reshape(-1, 3), np.repeat(nrm, m, 0))
     return np.pi * np.asarray(radiance)[None, :] * esc.reshape(-1, m).mean(axis=1)[:, None]

@@ -302,7 +302,7 @@ class _Shading:
         if len(miss):
             r = roots[first[miss]]
             pts = BakePoints(positions=pos[first[miss]], normals=nrm[first[miss]], triangles=self.kept_all[r])
-            c, li = self.solution.evaluate(pts, self.on_event, self.cancel)
+            c, li = self.solution.evaluate(pts, self.on_event, self.cancel, pieces=True)
             hit[miss] = len(self.names) + np.arange(len(miss))
             self.names = np.concatenate([self.names, uniq[miss]])
             self.combined = np.concatenate([self.combined, c])
@@ -326,6 +326,14 @@ def _subdivide_lattice(lat):
     m01, m12, m20 = (v0 + v1) // 2, (v1 + v2) // 2, (v2 + v0) // 2
     return np.stack([np.stack([v0, m01, m20], 1), np.stack([m01, v1, m12], 1),
                      np.stack([m20, m12, v2], 1), np.stack([m12, m20, m01], 1)], 1).reshape(-1, 3, 3)
+
+
+def _piece_normals(split, tri_ids, pieces, cn):
+    """(len(pieces), 3, 3) corner normals of the pieces, interpolated from their input triangles'."""
+    slot = np.full(len(split.input_triangles), -1)
+    slot[tri_ids] = np.arange(len(tri_ids))
+    out = np.einsum("pkj,pjc->pkc", split.bary[pieces], cn[slot[split.parent[pieces]]])
+    return out / np.maximum(np.linalg.norm(out, axis=2, keepdims=True), 1e-300)
 
 
 def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: float = 0.01,
@@ -363,7 +371,14 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     tris_all = np.asarray(sol.tris_all)
     to_kept = np.asarray(sol.to_kept)
     kept_tri = tris_all[to_kept >= 0]  # (kept, 3) vertex indices
-    kept_all = np.flatnonzero(to_kept >= 0)  # kept index -> Scene.triangles index
+    kept_all = np.flatnonzero(to_kept >= 0)  # kept index -> solver triangle (a piece where contacts cut)
+    cuts = sol.split
+    if cuts is not None:  # objects and their corner normals move to the pieces of their triangles
+        given = [np.asarray(ids, dtype=np.int64) for ids in objects]
+        objects = [cuts.pieces_of(ids) for ids in given]
+        if corner_normals is not None:
+            corner_normals = [None if cn is None else _piece_normals(cuts, ids, pieces, np.asarray(cn, float))
+                              for ids, pieces, cn in zip(given, objects, corner_normals)]
 
     # the kept triangles of each object, and their welded corners
     owner = np.full(len(kept_tri), -1)
@@ -515,12 +530,15 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
         sel = np.flatnonzero(face_owner == o)
         used, local = np.unique(conf.faces_key[sel], return_inverse=True)
         el = conf.face_element[sel]
+        face_root, corner_bary = kept_all[conf.face_root[sel]], conf.corner_lattice[sel] / n_lat
+        if cuts is not None:  # corners in the input triangle, not in its piece
+            face_root, corner_bary = cuts.to_parent(face_root, corner_bary)
         meshes.append(RefinedMesh(
-            triangles=np.asarray(tri_ids, dtype=np.int64),
+            triangles=np.asarray(tri_ids if cuts is None else given[o], dtype=np.int64),
             positions=conf.key_pos[used],
             faces=local.reshape(-1, 3),
-            face_root=kept_all[conf.face_root[sel]],
-            corner_bary=conf.corner_lattice[sel] / n_lat,
+            face_root=face_root,
+            corner_bary=corner_bary,
             face_element=e_src[el],
             level=e_level[el],
             importance=imp_node[e_src[el]],

@@ -17,6 +17,8 @@ class RunReport:
         self.importance = False
         self.stop_reason = "error threshold reached"
         self.totals: dict = {}
+        # input triangles cut along the outlines of geometry touching them (solver/contact.py)
+        self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
@@ -63,6 +65,7 @@ class RunReport:
             "totals": self.totals,
             "detector_response": {"R_B": rb, "E_Psi": ep,
                                   "relative_difference": abs(rb - ep) / max(abs(rb), 1e-300)},
+            "contact_cuts": self.contact_cuts,
             "skipped": self.skipped,
             "warnings": self.warnings,
         }

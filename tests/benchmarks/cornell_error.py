@@ -41,6 +41,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--error", type=float, default=0.02)
     ap.add_argument("--importance", action="store_true")
+    ap.add_argument("--save", help="write the per-vertex values (ours, reference, positions) to this .npz")
     args = ap.parse_args()
     scene, points, *_ = cornell_scene()
     t0 = time.perf_counter()
@@ -52,6 +53,9 @@ def main():
     truth = ref["combined"]
     keep = np.array([names[o] != "light" for o in ref["object_index"]]) & ~np.isnan(ours[:, 0])
     rel = np.sqrt(((ours - truth)[keep] ** 2).sum() / (truth[keep] ** 2).sum())
+    if args.save:
+        np.savez(args.save, ours=ours, truth=truth, keep=keep, positions=ref["positions"],
+                 normals=ref["normals"], object_index=ref["object_index"], object_names=ref["object_names"])
     tot = r.report["totals"]
     print(f"error {args.error}, importance {args.importance}: {seconds:.1f} s, relative RMS {100 * rel:.2f} % "
           f"over {keep.sum()} vertices; {tot['elements']} elements, {tot['links']} links, "

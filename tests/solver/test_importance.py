@@ -37,17 +37,21 @@ def test_elements_concentrate_in_the_seen_room():
 
 
 def test_in_view_error_is_lower_with_importance_at_equal_elements():
+    """At a small element budget (800: ~650 elements) the camera's room bakes closer to a fine
+    view-independent bake with importance on than off: mean relative RMS over three seeds
+    1.39 % vs 1.58 % (measured; per seed 1.56/1.33/1.27 vs 1.71/1.38/1.64). With larger budgets
+    both reach the final gather's own ~1 % (6000: 1.07 % both), so the gain shows only where
+    elements are scarce."""
     s = two_rooms()
     pts = centroid_points(s)
-    # reference: a fine view-independent bake; error over the points of the seen room
-    budget = 3000
-    settings = dict(error_threshold=1e-4, max_elements=budget)
+    seen = pts.positions[:, 0] < 0.999
 
-    def element_error(res, ref):
+    def in_view_error(res, ref):
         return np.sqrt(np.mean((res.lighting[seen] - ref[seen]) ** 2)) / np.sqrt(np.mean(ref[seen] ** 2))
 
     ref = bake(s, pts, Settings(use_importance=False, error_threshold=1e-3, max_elements=60000)).lighting
-    seen = pts.positions[:, 0] < 0.999
-    on = bake(s, pts, Settings(use_importance=True, **settings))
-    off = bake(s, pts, Settings(use_importance=False, **settings))
-    assert element_error(on, ref) < element_error(off, ref)
+    err = {imp: np.mean([in_view_error(bake(s, pts, Settings(use_importance=imp, error_threshold=1e-4,
+                                                             max_elements=800, seed=seed)), ref)
+                         for seed in range(3)]) for imp in (True, False)}
+    print(f"in-view relative RMS at 800 elements: importance on {err[True]:.4f}, off {err[False]:.4f}")
+    assert err[True] < err[False]

@@ -279,14 +279,13 @@ def _room_values(gap, holed):
     return r.lighting[below, 0], r
 
 
-@pytest.mark.xfail(strict=False, reason="measured (1a9de7d): floor and lower walls +9.5 % brighter on average, "
-                   "+11.2 % at worst, than under the holed ceiling: the ceiling elements straddling the "
-                   "lamp outline are lit by its upper side and seen from the room (solver core)")
 def test_emitter_a_tenth_of_a_millimetre_below_the_ceiling():
     """A lamp 0.1 mm under the ceiling lights the ceiling above it, but that light is trapped
     between the two (the lamp is black); the room below must see what it sees when the
     ceiling has a hole over the lamp. Floor and lower walls within 3 % per point (two bakes'
-    spread across seeds is 1.3 %): a bright ceiling band straddling the lamp outline would leak."""
+    spread across seeds is 1.3 %): a bright ceiling band straddling the lamp outline would leak
+    (+9.5 % on average, +11.2 % at worst, before the ceiling was cut along the lamp's outline,
+    solver/contact.py; 0.13 % at worst after)."""
     ref, _ = _room_values(1e-4, holed=True)
     got, r = _room_values(1e-4, holed=False)
     assert np.all(np.isfinite(got))
@@ -296,13 +295,13 @@ def test_emitter_a_tenth_of_a_millimetre_below_the_ceiling():
     assert np.abs(rel).max() < 0.03
 
 
-@pytest.mark.xfail(strict=False, reason="measured (1a9de7d): the whole floor 2.1 to 4.8 % darker than the "
-                   "plain floor (mean -3.8 %), the overlapping quad 2.6 to 4.2 % darker: the room's "
-                   "interreflection drops when two faces share a plane (solver core; cause not isolated)")
 def test_coplanar_overlapping_faces():
     """A second quad lying in the floor plane over half of the floor (same material): the floor's
     values, and the overlapping quad's at the same points, equal the plain floor's within 3 %
-    (twice the 1.3 % per-point spread of bakes with different seeds). No z-fighting spikes, nothing non-finite."""
+    (twice the 1.3 % per-point spread of bakes with different seeds). No z-fighting spikes, nothing non-finite.
+    Measured: floor 1.6 %, overlap 0.8 % at worst, since the floor is cut along the quad's outline
+    and the floor's pieces under it are lit once, as the quad (solver/contact.py); before, both
+    were in the transport and the whole floor baked 2.1-4.8 % darker."""
     s, ft = room_floor_scene(FLOOR + [[(0.2, 0.2, 0), (0.8, 0.2, 0), (0.8, 0.8, 0), (0.2, 0.8, 0)]])
     plain_s, plain_ft = room_floor_scene(FLOOR)
     ref = probe(plain_s, GRID_XY, plain_ft)[0]
