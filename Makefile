@@ -5,7 +5,7 @@
 #   make build         validate the manifest and build dist/radiosity_bake-<ver>-<platform>.zip
 #   make wheels        download the embreex wheels the manifest lists into wheels/
 #   make bench-solver  the solver benchmark
-#   make test-cornell  the two slow Cornell-vs-Cycles add-on bakes (~9 min; not in make test)
+#   make test-cornell  just the two Cornell-vs-Cycles add-on bakes (~1 min; also in make test)
 #   make bench-scale   time and peak memory vs triangle count (SCALE_ARGS="--sizes 1 2 4 8 --cells 16")
 #   make bench         error vs time against Cycles (docs/benchmarks.md); BENCH_ARGS=--quick for a smoke run
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
@@ -94,7 +94,7 @@ test-lightmaps: venv wheels
 
 .PHONY: test-cornell
 test-cornell: venv wheels
-	RADIOSITY_SLOW_TESTS=1 $(PY) -m pytest tests/blender/test_bl_cornell.py -s -rxX
+	$(PY) -m pytest tests/blender/test_bl_cornell.py -s -rxX
 
 bench-texture: venv wheels
 	$(PY) tests/benchmarks/bench_texture.py

@@ -101,29 +101,16 @@ def bake_and_compare(use_importance):
     return err
 
 
-# Measured 2026-12-13 07:00 UTC with the clustered solver (2 shared cores): the tolerance is not met yet.
-SOLVER_NOT_ACCURATE_YET = pytest.mark.xfail(
-    strict=False,
-    reason="solver accuracy (measured 2026-12-13 at error 0.05, clustered solver): relative RMS 2.29 % "
-           "(importance off, all vertices, 197 s, 384k elements; walls +3 to +4 % bias) and 3.9 % (importance "
-           "on, camera-visible vertices, 141 s; tall block 12.1 %); tolerance 2 %")
+# Measured 2026-12-13 09:00 UTC (f19cefe, two cores): importance off 0.60 % over all 1215 vertices
+# in 24 s (22k elements; per object 0.3-2.6 %, biases within +-0.7 %); importance on 1.45 % over the
+# 734 camera-visible vertices in 37 s (55k elements). Both bakes take about a minute together.
 
 
-# Two full Cornell bakes take ~9 minutes on two cores and are known to miss the bar: they run
-# with `make test-cornell` (RADIOSITY_SLOW_TESTS=1), not in `make test`.
-SLOW = pytest.mark.skipif(not os.environ.get("RADIOSITY_SLOW_TESTS"),
-                          reason="slow (two Cornell bakes, ~9 min); run `make test-cornell`")
-
-
-@SLOW
-@SOLVER_NOT_ACCURATE_YET
 def test_cornell_view_independent_agrees_with_cycles(fresh):
     err = bake_and_compare(use_importance=False)
     assert err <= TOLERANCE
 
 
-@SLOW
-@SOLVER_NOT_ACCURATE_YET
 def test_cornell_with_importance_agrees_on_visible_vertices(fresh):
     err = bake_and_compare(use_importance=True)
     assert err <= TOLERANCE
