@@ -10,6 +10,10 @@ lines of the boundary and fold edges of other surfaces that lie on it (within a 
 and cross its interior. A cut that was not needed only refines the mesh, so the test can be
 generous.
 
+Two faces in one plane over the same area (z-fighting in a render) are one surface: cut along
+each other's outlines, the pieces of the less bright (else the later) one that lie on the other
+stand down, and points on them bake on the other.
+
 Triangles that are cut keep their index for their first piece; the other pieces are
 appended, each with its parent and its corners' barycentrics in the parent.
 """
@@ -157,7 +161,8 @@ def _pairs(seg, tv, gap, diag):
     t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(np.maximum(k - 1, 1), k)
     p = seg[e_of, 0] + t[:, None] * (seg[e_of, 1] - seg[e_of, 0])
     s_cell = cid(np.floor((p - lo) / cell).astype(np.int64))
-    sc = np.unique(np.stack([s_cell, e_of], 1), axis=0)  # (cell, edge) sorted by cell
+    key = np.unique(s_cell * len(seg) + e_of)  # (cell, edge) sorted by cell
+    sc = np.stack([key // len(seg), key % len(seg)], 1)
     # triangle cells
     t_of = np.repeat(np.arange(len(tv)), per)
     r = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
@@ -169,7 +174,8 @@ def _pairs(seg, tv, gap, diag):
     n = b - a
     tri = np.repeat(t_of, n)
     edge = sc[np.repeat(a, n) + np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n), 1]
-    return np.unique(np.stack([tri, edge], 1), axis=0)
+    pair = np.unique(tri * len(seg) + edge)
+    return np.stack([pair // len(seg), pair % len(seg)], 1)
 
 
 def _cuts(seg, tv, normals, e1, e2, size, gap, pairs):
@@ -328,7 +334,10 @@ def _coincident(split: Split, usable, prefer, diag):
     c = tv.mean(axis=1)
     pairs = _pairs(np.stack([c, c], 1), tv, tol, diag)
     y, x = pairs[:, 0], pairs[:, 1]  # piece x's centre in the cells of piece y
-    ok = (x != y) & (np.abs(np.einsum("nc,nc->n", n[x], n[y])) > FOLD_COS)
+    near = (x != y) & (np.abs(c[x] - 0.5 * (tv[y].min(axis=1) + tv[y].max(axis=1)))
+                       <= 0.5 * np.ptp(tv[y], axis=1) + tol[y, None]).all(axis=1)
+    x, y = x[near], y[near]
+    ok = np.abs(np.einsum("nc,nc->n", n[x], n[y])) > FOLD_COS
     ok &= np.abs(np.einsum("nc,nc->n", c[x] - tv[y, 0], n[y])) <= tol[y]
     x, y = x[ok], y[ok]
     inside = barycentric(tv[y], c[x]).min(axis=1) > 1e-6
