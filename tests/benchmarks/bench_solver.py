@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "solver")]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "solver"), str(ROOT / "tests" / "benchmarks")]
 
 from cornell_solver import cornell_scene  # noqa: E402
 from scenes import Builder, camera, vertex_points  # noqa: E402
@@ -78,6 +78,12 @@ def main():
     room = furnished_room(cells)
     cases.append((f"furnished room ({len(room.triangles)} tris)", room, vertex_points(room),
                   Settings(use_importance=True, error_threshold=0.02)))
+    if not args.quick:  # the 20k-triangle row: two furnished rooms of bench_scale.py
+        from bench_scale import interior
+
+        big = interior(2, 26)
+        cases.append((f"two furnished rooms ({len(big.triangles)} tris)", big, vertex_points(big),
+                      Settings(use_importance=True, error_threshold=0.05)))
     rows = [run(*c) for c in cases]
     cols = ["scene", "triangles", "points", "seconds", "link", "refine", "gather", "elements", "links", "rays",
             "raw_mrays", "batch_mrays", "overall_mrays", "embree_share", "est_error"]

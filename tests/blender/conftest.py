@@ -53,3 +53,21 @@ def fresh(addon):
 def mod(fresh):
     """Submodules of the installed add-on: mod('operators.export')."""
     return lambda name: importlib.import_module(f"{ext.ADDON_MODULE}.{name}")
+
+
+_EXIT_STATUS = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS[0] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """bpy 4.2 crashes (SIGSEGV) while the interpreter tears its module down, after every test
+    has passed; the crash would be the run's exit code. Leave with pytest's own status instead,
+    once the report is printed (4.x only: 5.0 exits cleanly)."""
+    if bpy.app.version < (5, 0, 0):
+        shutil.rmtree(_USER, True)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[0])

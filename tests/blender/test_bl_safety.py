@@ -12,6 +12,7 @@ image's pixels.
 import hashlib
 import json
 import math
+import re
 import struct
 
 import bpy
@@ -51,7 +52,11 @@ def _blocks(data: bytes):
 def _pointer_like(words, blocks):
     """Which 8-byte words look like an address of this file's memory (high 28 bits of a block's address)."""
     tops = {old >> 36 for _, _, _, old, _ in blocks if old}
-    return np.isin(words >> np.uint64(36), np.array(sorted(tops), dtype=np.uint64)) & (words != 0)
+    # or any user-space heap/mmap address on x86-64 Linux (0x5500_0000_0000 ... 0x7fff_ffff_ffff):
+    # Blender 4.2 writes runtime pointers to memory no block of the file came from (a library's);
+    # as data those 8 bytes would be a pair of denormal floats or an absurd integer
+    heap = (words >= np.uint64(0x5500_0000_0000)) & (words < np.uint64(0x8000_0000_0000))
+    return (np.isin(words >> np.uint64(36), np.array(sorted(tops), dtype=np.uint64)) | heap) & (words != 0)
 
 
 def same_blend(a: bytes, b: bytes):
@@ -68,7 +73,9 @@ def same_blend(a: bytes, b: bytes):
     for k, (x, y) in enumerate(zip(ba, bb)):
         if x[:3] != y[:3] or len(x[4]) != len(y[4]):
             return f"block {k}: {x[:3]} {len(x[4])} bytes before, {y[:3]} {len(y[4])} after"
-        if x[4] == y[4]:
+        if x[4] == y[4] or x[0] == b"WM\x00\x00":
+            # the window manager is the session's UI state, not scene data: Blender 4.2 writes a
+            # word of it that differs between two saves of an unchanged file
             continue
         n = len(x[4]) // 8
         wa, wb = np.frombuffer(x[4][:n * 8], "<u8"), np.frombuffer(y[4][:n * 8], "<u8")
@@ -134,7 +141,8 @@ def datablocks():
                 idb.pixels.foreach_get(px)
                 d["pixels"] = hashlib.sha1(px.tobytes()).hexdigest()
             out[f"{coll}/{idb.name_full}"] = d
-    return json.dumps(out, sort_keys=True, default=str)
+    # reprs of ID property groups carry a memory address (Blender 4.2): not data
+    return re.sub(r"0x[0-9a-f]+", "0x", json.dumps(out, sort_keys=True, default=str))
 
 
 class StageToken:
@@ -490,6 +498,9 @@ def test_linked_library_mesh_is_a_clear_error_and_nothing_is_written(fresh, mod,
     bpy.context.scene.collection.objects.link(dst.objects[0])
     lamp_over_floor()
     props = configure(selection="ALL")
+    # the error names the library, so the bake's Python touches it, and Blender 4.2 saves the
+    # address of an ID's Python wrapper (ID.py_instance) once one exists: make it exist before
+    assert all(lib.filepath for lib in bpy.data.libraries)
     before = save(tmp_path / "before.blend")
     job = mod("operators.job")
     with pytest.raises(job.BakeError, match="'shelf'.*linked from library"):
