@@ -278,7 +278,7 @@ SLOW = pytest.mark.skipif(
     reason="slow (seven 256^2 lightmaps: ~55k gathered points plus the solve, ~4.5 min on two cores); run "
            "`make test-lightmaps`. Measured 2026-12-13 08:40 UTC (contact cuts) at error 0.05: 4.9 % "
            "noise-corrected relative RMS (raw 10.7 %, the 2 x 128-spp reference's own noise 9.5 %) against the "
-           "2 % bar: not met, and not resolvable with this reference")
+           "2 % bar: not met")
 
 
 @SLOW
