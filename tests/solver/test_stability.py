@@ -167,10 +167,10 @@ def test_scale_invariance_is_exact_for_power_of_two_scales():
         np.testing.assert_allclose(c, ref, rtol=1e-9, err_msg=f"scale {scale}")
 
 
-@pytest.mark.xfail(strict=False, reason="measured at error 0.05 (1a9de7d): per-point max 0.95 % (1e-3 m) and "
-                   "0.82 % (1e4 m) against 1 m, mean 0.3 %; scaling by 1.001 gives the same 0.99 %, so this "
-                   "is the bake's sensitivity to float rounding (per-point spread across seeds 1.3 %), not an "
-                   "absolute epsilon (solver core)")
+@pytest.mark.xfail(strict=False, reason="measured at error 0.05 (f19cefe, contact cuts): per-point max 1.2 % "
+                   "(1e-3 m) against 1 m, mean 0.26 % (1a9de7d: 0.95 % / 0.82 % at 1e4 m); scaling by 1.001 "
+                   "gave the same 0.99 %, so this is the bake's sensitivity to float rounding (the gather's ~1 % "
+                   "per-point noise re-drawn when one refinement decision flips), not an absolute epsilon")
 def test_scale_invariance_millimetre_and_ten_kilometre():
     """The same room at 1e-3 m and 1e4 m: baked radiance per point within 0.5 % (the issue's bar)."""
     out = {}
