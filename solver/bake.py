@@ -78,8 +78,7 @@ class Solution:
             points, broken = _clean_points(points, self.v, rep, self.tris_all, self.to_kept >= 0)
         else:
             points, broken = _clean_points(points, self.v, rep, self.split.input_triangles, self.split.input_usable)
-            points = BakePoints(points.positions, points.normals, self.split.settle(
-                self.split.locate(points.triangles, points.positions), points.positions))
+            points = BakePoints(points.positions, points.normals, self.split.place(points.triangles, points.positions))
         caster = RayCaster(self.v, self.tris_all[self.to_kept >= 0], self.settings.threads)
         try:
             rng = np.random.default_rng(self.settings.seed + 1)
@@ -253,10 +252,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         v, tris_all = split.vertices, split.triangles
         rho_all, emit_all = split.extend(rho_all), split.extend(emit_all)
         usable = split.extend(usable) & (split.cover < 0)
-        points = BakePoints(points.positions, points.normals, split.settle(
-            split.locate(points.triangles, points.positions), points.positions))
-        report.contact_cuts = {"triangles": int(split.cut.sum()),
-                               "pieces": int(np.isin(split.parent, np.flatnonzero(split.cut)).sum()),
+        points = BakePoints(points.positions, points.normals, split.place(points.triangles, points.positions))
+        report.contact_cuts = {"triangles": int(split.cut.sum()), "pieces": int(split.cut[split.parent].sum()),
                                "coincident": int((split.cover >= 0).sum())}
         if (split.cover >= 0).any():
             rep.warn("export", f"{int((split.cover >= 0).sum())} pieces of faces lying on other faces lit once")

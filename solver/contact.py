@@ -100,6 +100,10 @@ class Split:
             pieces[pts] = cand[bc.min(axis=2).argmax(axis=1)]
         return pieces
 
+    def place(self, tri_ids: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """(P,) the piece that bakes each point given on input triangle tri_ids (locate, then settle)."""
+        return self.settle(self.locate(tri_ids, positions), positions)
+
     def to_parent(self, piece: np.ndarray, bary_in_piece: np.ndarray):
         """(input triangle, barycentrics in it) of points given in pieces: bary (..., 3)."""
         return self.parent[piece], np.einsum("...k,...kj->...j", bary_in_piece, self.bary[piece])
