@@ -204,7 +204,8 @@ def _prepare(context, props) -> BakeJob:
                          detectors=cameras, triangle_face=ex.triangle_face)
     points = solver.BakePoints(positions=ex.positions, normals=ex.normals, triangles=ex.point_triangles)
     settings = solver.Settings(use_importance=use_importance, error_threshold=float(props.error_threshold),
-                               max_elements=int(props.max_elements), time_limit=float(props.time_limit))
+                               max_elements=int(props.max_elements),
+                               max_links=int(props.max_links), time_limit=float(props.time_limit))
     info = {
         "target": props.target, "quantity": props.quantity, "attribute": name, "domain": props.domain,
         "texture_margin": props.texture_margin,

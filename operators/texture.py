@@ -94,7 +94,7 @@ class TexturePlan:
         rep.status("texture", f"lightmap nodes on {len(self.surface)} triangles", 0.95)
         t0 = time.perf_counter()
         sol = result.solution
-        caster = RayCaster(sol.v, sol.tris_all[sol.to_kept >= 0], sol.settings.threads)
+        caster = RayCaster(sol.world_vertices, sol.tris_all[sol.to_kept >= 0], sol.settings.threads)
         try:
             interp = lightmap.build(self.surface, lambda p: result.evaluate(p, on_event, cancel)[1],
                                     sol.scene, caster, coarse=self.coarse, tolerance=self.tolerance,

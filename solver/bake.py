@@ -11,9 +11,10 @@ from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
 from .contact import Split, split_contacts
+from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric
 from .cluster import Clusters, build_clusters, enclosed_patches
-from .linking import initial_links, link_errors, refine
+from .linking import initial_links, link_budget, link_errors, refine
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import Transport, solve_importance, solve_radiosity
@@ -69,11 +70,22 @@ class Solution:
     environment: np.ndarray
     channels: int
     split: Split | None = None  # input triangles cut along contact outlines (tris_all are the pieces)
+    frame: Frame | None = None  # v and every position below are in this frame (solver.frame)
+
+    @property
+    def world_vertices(self) -> np.ndarray:
+        """v in world space: the input's own vertices exactly, then the contact cuts' new ones."""
+        w = self.frame.to_world(self.v)
+        given = np.asarray(self.scene.vertices, dtype=np.float64).reshape(-1, 3)
+        ok = np.isfinite(given).all(axis=1)
+        w[:len(given)][ok] = given[ok]
+        return w
 
     def evaluate(self, points: BakePoints, on_event=None, cancel=None, pieces: bool = False):
-        """points.triangles index Scene.triangles, or with pieces=True this solution's tris_all."""
+        """points (world space) on Scene.triangles, or with pieces=True on this solution's tris_all."""
         rep = Reporter(on_event, cancel)
         report = RunReport(self.settings)
+        points = self.frame.points(points)
         if self.split is None or pieces:
             points, broken = _clean_points(points, self.v, rep, self.tris_all, self.to_kept >= 0)
         else:
@@ -126,6 +138,7 @@ def _validate_settings(s: Settings, scene: Scene | None = None, points: BakePoin
 
     number("error_threshold", s.error_threshold, lambda x: x > 0, "a number > 0")
     number("max_elements", s.max_elements, lambda x: x >= 1, "a whole number >= 1", True)
+    number("max_links", s.max_links, lambda x: x >= 0, "a whole number >= 0 (0 = from the memory available)", True)
     number("time_limit", s.time_limit, lambda x: x >= 0, "a finite number of seconds >= 0 (0 = no limit)")
     number("seed", s.seed, lambda x: x >= 0, "a whole number >= 0", True)
     number("threads", s.threads, lambda x: x >= 1, "a whole number >= 1", True)
@@ -244,6 +257,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     report = RunReport(settings)
     _validate_settings(settings, scene, points)
     rep.status("export", "checking the scene", 0.0)
+    world_scene = scene
+    frame = Frame.of(scene.vertices, scene.triangles)
+    scene, points = frame.scene(scene), frame.points(points)
     v, tris_all, rho_all, emit_all, usable = _clean_scene(scene, rep)
     points, broken = _clean_points(points, v, rep, tris_all, usable)
     split = split_contacts(v, tris_all, usable, prefer=emit_all.sum(axis=1))
@@ -337,8 +353,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         escape = element_escape(np.arange(len(h)))
         rep.status("link", f"clustering and linking {h.n_roots} input faces", 0.1)
         clusters = build_clusters(h, enclosed_patches(h, caster, rng))
-        links = initial_links(h, clusters, caster, rng, rep,
-                              lambda f: rep.progress("link", 0.1 + 0.2 * f))
+        max_links = link_budget(settings.max_links)
+        links, capped = initial_links(h, clusters, caster, rng, rep,
+                                      lambda f: rep.progress("link", 0.1 + 0.2 * f), max_links)
+        report.link_budget = {"max_links": max_links, "first_links": len(links), "first_links_capped": capped}
+        if capped:
+            rep.warn("link", f"link budget of {max_links} reached while linking: {len(links)} coarse first links")
         report.add_stage("link")
 
         t0 = time.perf_counter()
@@ -358,6 +378,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         eps = None
         work_before = 0
         budget_hit = False
+        links_full = False
         for rnd in range(MAX_ROUNDS + 1):
             t = Transport(h, links, clusters)
             leaves = t.leaves
@@ -439,6 +460,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 keep = rank[np.searchsorted(uniq, big)] < room // 4
                 chosen = chosen[keep[:len(chosen)] & keep[len(chosen):]]
                 budget_hit = True
+            # a split replaces a link by up to four: keep the worst that fit in the link budget
+            link_room = (max_links - len(links)) // 3
+            if len(chosen) > link_room:
+                chosen = chosen[:max(link_room, 0)]
+                links_full = True
+                if len(chosen) == 0:
+                    break
             new, keep, fresh = refine(h, clusters, links, chosen, caster, rng, total_area, rep)
             if keep.all():
                 report.stop_reason = "converged at minimum element size"
@@ -450,6 +478,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         if budget_hit:
             report.stop_reason = "element budget reached"
             rep.warn("refine", f"element budget of {settings.max_elements} reached")
+        if links_full:
+            report.stop_reason = "link budget reached" if not budget_hit else "element and link budgets reached"
+            rep.warn("refine", f"link budget of {max_links} reached")
         report.add_stage("refine")
 
         # final gather at the bake points
@@ -463,8 +494,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     report.finish(caster, h, links)
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
-    solution = Solution(scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
-                        hits is not None, clusters, lights, env, channels, split)
+    solution = Solution(world_scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
+                        hits is not None, clusters, lights, env, channels, split, frame)
     combined, lighting = (np.where(broken[:, None], 0.0, x) for x in res)
     return BakeResult(combined, lighting, report.as_dict(), h, solution)
 

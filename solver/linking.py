@@ -7,6 +7,7 @@ solve.py) and the radiosity and importance solutions exact adjoints.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,33 @@ VIS_RAYS = 4
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
 MAX_DEPTH = 6  # levels below an input triangle (edges 1/64 of its own)
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
+# peak bytes per link while refining (links, their errors, the transport's copies): the
+# 20k-triangle bench peaked at 9.6 GB with 26.4M links
+BYTES_PER_LINK = 400
+MEMORY_SHARE = 0.5  # of the memory available when the bake starts
+MIN_LINK_BUDGET = 100_000
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (Linux MemAvailable, else free pages, else assume 8 GiB)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return 8 << 30
+
+
+def link_budget(max_links: int = 0) -> int:
+    """The most links a bake may hold: ``max_links``, or 0 for half the available memory."""
+    if max_links:
+        return int(max_links)
+    return max(int(MEMORY_SHARE * available_memory() / BYTES_PER_LINK), MIN_LINK_BUDGET)
 
 
 @dataclass
@@ -178,13 +206,19 @@ def _as_ends(x):
     return np.where(x < 0, x, x // 2), np.where(x < 0, 0, x % 2).astype(np.int8)
 
 
-def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None) -> Links:
+def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None,
+                  max_links: int | None = None) -> tuple[Links, bool]:
     """Links from the top of the cluster tree down to pairs the cluster formula can hold.
 
     Every pair of member patches is covered exactly once: a pair of ends is linked when it
     is admissible (far and facing), dropped when it cannot exchange light, and otherwise
     replaced by the pairs of the larger end's children; a cluster's own interior becomes the
     pairs (and interiors) of its two children. Pairs of input-triangle patches get exact links.
+
+    Once splitting would pass ``max_links``, pairs are linked where they are (cluster formula,
+    partial visibility and a large error estimate that refinement can act on); only cluster
+    interiors are still opened, which adds at most one link per cluster. Returns (links,
+    whether the budget stopped the splitting).
     """
     top = cl.top
     k = len(top)
@@ -193,6 +227,8 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
     inside = top[top < 0]  # clusters whose interior still needs linking
     parts = []
     rounds = 0
+    made = 0
+    full = False
     while len(pa) or len(inside):
         rounds += 1
         # interiors: the children's pair, and their own interiors
@@ -206,16 +242,25 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
         el = (ea >= 0) & (eb >= 0)
         if el.any():
             parts.append(evaluate(h, cl, ea[el], eb[el], sa[el], sb[el], caster, rng, reporter))
+            made += len(parts[-1])
         m = np.flatnonzero(~el)
         ea, sa, eb, sb, pa, pb = ea[m], sa[m], eb[m], sb[m], pa[m], pb[m]
         g0, rel, excluded, admissible, _ = approximate(h, cl, ea, sa, eb, sb)
         ok = np.flatnonzero(~excluded & admissible)
         hidden = []
         if len(ok):
-            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng, hidden))
+            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng,
+                                            None if full else hidden))
+            made += len(parts[-1])
         split = np.flatnonzero(~excluded & ~admissible)
         if hidden:
             split = np.concatenate([split, ok[hidden[0]]])
+        # each split pair becomes two or more: past the budget, link them as they are
+        full = full or (max_links is not None and made + 2 * len(split) > max_links)
+        if full and len(split):
+            parts.append(_evaluate_clusters(h, cl, ea[split], eb[split], sa[split], sb[split], caster, rng))
+            made += len(parts[-1])
+            split = split[:0]
         pa, pb, ea, eb = pa[split], pb[split], ea[split], eb[split]
         # open the larger end (a cluster; a patch is opened only through its partner)
         size_a, size_b = end_size(h, cl, ea), end_size(h, cl, eb)
@@ -229,7 +274,7 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
             reporter.check()
         if on_progress is not None:
             on_progress(min(1.0, rounds / 40))
-    return concat(parts)
+    return concat(parts), full
 
 
 def link_errors(links: Links, pi, pj, rho_node, psi_density, b_node):

@@ -367,7 +367,8 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     sol = result.solution
     h = sol.hierarchy
     t = sol.transport
-    v = np.asarray(sol.v, dtype=np.float64)
+    v = sol.world_vertices  # output positions and gathered points are world space
+    v_frame = np.asarray(sol.v, dtype=np.float64)  # the hierarchy's corners are in the solver's frame
     tris_all = np.asarray(sol.tris_all)
     to_kept = np.asarray(sol.to_kept)
     kept_tri = tris_all[to_kept >= 0]  # (kept, 3) vertex indices
@@ -406,7 +407,7 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
     n_lat = 1 << (max(int(max_depth), int(h.level.max(initial=0))) + 1)
 
     def conform_solver(els):
-        return _conform(h.root[els], _lattice(h, els, kept_tri, v, n_lat), h.level[els], canon, v, n_lat)
+        return _conform(h.root[els], _lattice(h, els, kept_tri, v_frame, n_lat), h.level[els], canon, v, n_lat)
 
     budget_reached = False
     coarsened = 0
@@ -431,11 +432,11 @@ def bake_meshes(result, objects, max_faces: int = 100_000, error_threshold: floa
         conf = conform_solver(out)
 
     # output elements in lattice form; src = the solver element each lies in, par = its parent's lattice
-    e_root, e_lat, e_level, e_src = h.root[out], _lattice(h, out, kept_tri, v, n_lat), h.level[out].astype(
+    e_root, e_lat, e_level, e_src = h.root[out], _lattice(h, out, kept_tri, v_frame, n_lat), h.level[out].astype(
         np.int64), out
     e_has_par = h.parent[out] >= 0
     e_par = np.zeros_like(e_lat)
-    e_par[e_has_par] = _lattice(h, h.parent[out][e_has_par], kept_tri, v, n_lat)
+    e_par[e_has_par] = _lattice(h, h.parent[out][e_has_par], kept_tri, v_frame, n_lat)
     top = psi_node[out].max(initial=0.0)
     imp_node = psi_node / top if top > 0 else np.zeros_like(psi_node)
     # refinement weighs the error by importance relative to its area-weighted mean over the

@@ -19,6 +19,7 @@ class RunReport:
         self.totals: dict = {}
         # input triangles cut along the outlines of geometry touching them (solver/contact.py)
         self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
+        self.link_budget = {"max_links": 0, "first_links": 0, "first_links_capped": False}
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
@@ -66,6 +67,7 @@ class RunReport:
             "detector_response": {"R_B": rb, "E_Psi": ep,
                                   "relative_difference": abs(rb - ep) / max(abs(rb), 1e-300)},
             "contact_cuts": self.contact_cuts,
+            "link_budget": self.link_budget,
             "skipped": self.skipped,
             "warnings": self.warnings,
         }

@@ -123,6 +123,7 @@ class Settings:
     use_importance: bool = True  # refine where the detectors look (Smits 92); off: view-independent
     error_threshold: float = 0.02  # stop when a refinement round changes the importance-weighted solution less
     max_elements: int = 200_000  # element budget; refinement stops there and the report says so
+    max_links: int = 0  # link budget (links take most of the memory); 0 = from the memory available
     time_limit: float = 0.0  # seconds for refinement, 0 = none
     seed: int = 0  # all sampling is deterministic given the seed
     threads: int = 2  # ray-casting threads

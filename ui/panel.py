@@ -61,6 +61,7 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
         col = layout.column(heading="Quality")
         col.prop(s, "error_threshold")
         col.prop(s, "max_elements")
+        col.prop(s, "max_links")
         col.prop(s, "time_limit")
         col.prop(s, "report_path")
 

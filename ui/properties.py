@@ -69,6 +69,9 @@ class RadiositySettings(bpy.types.PropertyGroup):
         description="Target relative error of the (importance-weighted) solution")
     max_elements: IntProperty(name="Max Elements", default=500_000, min=1,
                               description="Element budget; refinement stops there")
+    max_links: IntProperty(name="Max Links", default=0, min=0,
+                           description="Link budget (links take most of the memory); 0 = half the memory "
+                                       "available when the bake starts")
     time_limit: FloatProperty(name="Time Limit", default=0.0, min=0.0, unit="TIME_ABSOLUTE",
                               description="Seconds for refinement, 0 = no limit")
     attribute_name: StringProperty(name="Attribute", default="Radiosity",

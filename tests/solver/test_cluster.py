@@ -66,7 +66,7 @@ def test_first_links_cover_every_pair_once(admissible, monkeypatch):
     s = b.scene()
     h, caster = _setup(s)
     cl = build_clusters(h, enclosed_patches(h, caster, np.random.default_rng(1)))
-    links = initial_links(h, cl, caster, np.random.default_rng(2))
+    links, _ = initial_links(h, cl, caster, np.random.default_rng(2))
     n_p = 2 * h.n_roots
     count = np.zeros((n_p, n_p), dtype=int)
     for i, si, j, sj in zip(links.i, links.si, links.j, links.sj):

@@ -55,7 +55,7 @@ def test_closure_of_a_cube(monkeypatch):
     h = Hierarchy(s.vertices[s.triangles])
     caster = RayCaster(s.vertices, s.triangles)
     cl = cluster.build_clusters(h)
-    links = initial_links(h, cl, caster, np.random.default_rng(0))
+    links, _ = initial_links(h, cl, caster, np.random.default_rng(0))
     assert (links.i >= 0).all() and (links.j >= 0).all()
     t = Transport(h, links, cl)
     rows = t.push(t.gather(np.ones(t.n)))[0::2]  # the inner (front) side of each triangle

@@ -29,7 +29,7 @@ def test_elements_concentrate_in_the_seen_room():
     on = bake(s, pts, Settings(use_importance=True, error_threshold=0.02, max_elements=6000))
     h = on.hierarchy
     leaves = h.leaves()
-    x = h.centroid[leaves, 0]
+    x = on.solution.frame.to_world(h.centroid[leaves])[:, 0]
     seen, unseen = (x < 0.999).sum(), (x > 1.001).sum()
     assert seen > 1.5 * unseen, (seen, unseen)
     assert on.report["importance"] is True

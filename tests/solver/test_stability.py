@@ -9,6 +9,7 @@ import pytest
 
 from scenes import Builder, camera, centroid_points
 from solver import BakePoints, Scene, SceneError, Settings, bake
+from solver.scene import AreaLight, PointLight
 from solver.formfactor import point_polygon
 
 QUICK = dict(use_importance=False, error_threshold=0.05)
@@ -167,20 +168,48 @@ def test_scale_invariance_is_exact_for_power_of_two_scales():
         np.testing.assert_allclose(c, ref, rtol=1e-9, err_msg=f"scale {scale}")
 
 
-@pytest.mark.xfail(strict=False, reason="measured at error 0.05 (f19cefe, contact cuts): per-point max 1.2 % "
-                   "(1e-3 m) against 1 m, mean 0.26 % (1a9de7d: 0.95 % / 0.82 % at 1e4 m); scaling by 1.001 "
-                   "gave the same 0.99 %, so this is the bake's sensitivity to float rounding (the gather's ~1 % "
-                   "per-point noise re-drawn when one refinement decision flips), not an absolute epsilon")
+def lit_room_with_lights(scale):
+    """The lit room plus a soft point light, a disk area light and a camera, all at ``scale``
+    (powers in W grow with scale^2 so that irradiance stays the same)."""
+    area_axes = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]])
+    lights = [PointLight(np.array([0.7, 0.6, 0.6]) * scale, np.full(3, 3.0) * scale ** 2, radius=0.05 * scale),
+              AreaLight(np.array([0.3, 0.7, 0.95]) * scale, area_axes, np.full(3, 2.0) * scale ** 2, "DISK",
+                        0.2 * scale, 0.2 * scale)]
+    cam = camera(np.array([0.9, 0.1, 0.5]) * scale, np.array([0.2, 0.8, 0.3]) * scale, res=(48, 48), lens=20.0)
+    return lit_room(scale=scale).scene(lights=lights, detectors=[cam])
+
+
 def test_scale_invariance_millimetre_and_ten_kilometre():
-    """The same room at 1e-3 m and 1e4 m: baked radiance per point within 0.5 % (the issue's bar)."""
-    out = {}
-    for scale in (1e-3, 1.0, 1e4):
-        s = lit_room(scale=scale).scene()
-        out[scale] = bake(s, centroid_points(s), Settings(**QUICK)).combined
-    for scale in (1e-3, 1e4):
-        rel = np.abs(out[scale] / out[1.0] - 1)
-        print(f"scale {scale}: max {rel.max():.4f}, mean {rel.mean():.4f}")
-        assert rel.max() < 5e-3, f"scale {scale}: max relative difference {rel.max():.4f}"
+    """The same room at 1e-3 m, 1.001 m and 1e4 m: baked radiance per point within 0.5 % (the
+    issue's bar). The solver works in the scene's own snapped frame (solver.frame), so the
+    scaled scenes solve bit for bit alike: 1e-9 here leaves room for float rounding only.
+    Before the frame, the rounding that scaling leaves flipped refinement choices among links
+    whose errors tie by symmetry: 1.2 % per point at 1e-3 m."""
+    for make, settings in ((lambda k: lit_room(scale=k).scene(), Settings(**QUICK)),
+                           (lit_room_with_lights, Settings(use_importance=True, error_threshold=0.05))):
+        out = {}
+        for scale in (1.0, 1e-3, 1.001, 1e4):
+            s = make(scale)
+            pts = centroid_points(s)
+            out[scale] = bake(s, pts, settings).combined
+        assert out[1.0].min() > 0
+        for scale in (1e-3, 1.001, 1e4):
+            rel = np.abs(out[scale] / out[1.0] - 1)
+            assert rel.max() < 1e-9, f"scale {scale}: max relative difference {rel.max():.3g}"
+
+
+def test_frame_is_translation_safe_far_from_the_origin():
+    """A room 1e6 m from the origin (a georeferenced model): embree traces in float32, so
+    without centring a 1 m room there would be resolved to 6 cm. In its frame it bakes what
+    the room at the origin bakes, to the gather's noise: measured mean 0.19 %, max 0.83 % (the
+    input's own float64 rounding at 1e6 m, 1e-10 m, re-draws that noise where a choice ties)."""
+    ref = lit_room().scene()
+    far = lit_room().scene()
+    far.vertices = far.vertices + np.array([1e6, -2e6, 3e5])
+    a = bake(ref, centroid_points(ref), Settings(**QUICK)).combined
+    b = bake(far, centroid_points(far), Settings(**QUICK)).combined
+    rel = np.abs(b / a - 1)
+    assert rel.mean() < 5e-3 and rel.max() < 2e-2, (rel.mean(), rel.max())
 
 
 # -- dynamic range -------------------------------------------------------------------------------
@@ -513,6 +542,28 @@ def test_budget_below_the_input_faces_still_bakes():
     assert np.all(np.isfinite(r.combined)) and r.combined[:, 0].min() > 0
 
 
+def test_link_budget_caps_first_links_and_refinement_and_says_so():
+    """A 770-triangle room whose first links number 30.6k, baked with a budget of 5000 links:
+    linking stops splitting at the budget (coarse cluster links carry the rest), refinement
+    stays within it, a warning and the report say so, and the bake is still close to the
+    unbudgeted one (measured 2.3 % relative RMS; bar 5 %: the final gather takes the first
+    bounce itself, so coarse links cost only indirect accuracy)."""
+    s = lit_room(n=8).scene()
+    pts = centroid_points(s)
+    free = bake(s, pts, Settings(**QUICK))
+    assert not free.report["link_budget"]["first_links_capped"]
+    assert free.report["link_budget"]["first_links"] > 20_000
+    events = []
+    r = bake(s, pts, Settings(**QUICK, max_links=5000), on_event=events.append)
+    assert r.report["link_budget"]["first_links_capped"] and r.report["link_budget"]["first_links"] <= 5000
+    assert r.report["totals"]["links"] <= 5000
+    assert r.report["stop_reason"] == "link budget reached"
+    assert any(e.kind == "WARN" and "link budget" in e.message for e in events)
+    assert np.all(np.isfinite(r.combined)) and r.combined.min() > 0
+    rms = np.sqrt(((r.combined / free.combined - 1) ** 2).mean())
+    assert rms < 0.05, rms
+
+
 # -- bad input -----------------------------------------------------------------------------------
 
 def test_nan_and_inf_vertices_are_excluded_with_a_warning():
@@ -573,7 +624,8 @@ def test_no_camera_with_importance_warns_and_bakes_view_independently():
 
 
 @pytest.mark.parametrize("bad", [dict(error_threshold=0.0), dict(error_threshold=float("nan")),
-                                 dict(max_elements=-5), dict(time_limit=float("inf")), dict(threads=0),
+                                 dict(max_elements=-5), dict(max_links=-1), dict(max_links=2.5),
+                                 dict(time_limit=float("inf")), dict(threads=0),
                                  dict(error_threshold="0.1"), dict(seed=-1)])
 def test_invalid_settings_are_a_clear_error_before_any_work(bad):
     s = lit_room().scene()
