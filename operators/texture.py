@@ -99,7 +99,7 @@ class TexturePlan:
             interp = lightmap.build(self.surface, lambda p: result.evaluate(p, on_event, cancel)[1],
                                     sol.scene, caster, coarse=self.coarse, tolerance=self.tolerance,
                                     seed_points=self.first_points, seed_values=result.lighting,
-                                    check=rep.check)
+                                    check=rep.check, cut_lines=lightmap.CutLines(self.surface, *sol.cut_lines()))
         finally:
             caster.close()
         t1 = time.perf_counter()

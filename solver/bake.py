@@ -81,6 +81,14 @@ class Solution:
         w[:len(given)][ok] = given[ok]
         return w
 
+    def cut_lines(self):
+        """The contact cuts (solver.contact) as (input triangle (S,), world ends (S, 3), (S, 3))."""
+        if self.split is None:
+            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+        par, a, c = self.split.cut_lines()
+        t = np.asarray(self.scene.vertices, dtype=np.float64)[np.asarray(self.scene.triangles)[par]]
+        return par, np.einsum("nk,nkc->nc", a, t), np.einsum("nk,nkc->nc", c, t)
+
     def evaluate(self, points: BakePoints, on_event=None, cancel=None, pieces: bool = False):
         """points (world space) on Scene.triangles, or with pieces=True on this solution's tris_all."""
         rep = Reporter(on_event, cancel)

@@ -43,6 +43,7 @@ class Split:
     input_usable: np.ndarray  # (T,) bool
     cut: np.ndarray  # (T,) bool: input triangles that were cut
     cover: np.ndarray  # (T',) the piece that stands for this one where two coincide, else -1
+    edges: tuple = ()  # (parent (E,), ends (E, 3), (E, 3)): the cut polygons' edges, before fanning
 
     def extend(self, per_input: np.ndarray) -> np.ndarray:
         """Per-input-triangle values (T, ...) -> per-piece values (T', ...)."""
@@ -103,6 +104,22 @@ class Split:
     def place(self, tri_ids: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """(P,) the piece that bakes each point given on input triangle tri_ids (locate, then settle)."""
         return self.settle(self.locate(tri_ids, positions), positions)
+
+    def cut_lines(self):
+        """The lines the cuts run along: (input triangle (S,), barycentrics of both ends in it
+        (S, 3) each), one per piece edge inside its parent (an edge two pieces share, once)."""
+        if not self.edges or not len(self.edges[0]):
+            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+        par, a, c = self.edges
+        # both ends on one side of the parent: its boundary; and only triangles that were cut
+        inner = ~((a < 1e-9) & (c < 1e-9)).any(axis=1) & self.cut[par]
+        par, a, c = par[inner], a[inner], c[inner]
+        ka, kc = np.round(a * 1e9).astype(np.int64), np.round(c * 1e9).astype(np.int64)
+        diff = kc - ka  # each edge's ends in lexicographic order, so both pieces' copies match
+        first_a = diff[np.arange(len(diff)), np.argmax(diff != 0, axis=1)] >= 0
+        lo, hi = np.where(first_a[:, None], ka, kc), np.where(first_a[:, None], kc, ka)
+        _, first = np.unique(np.concatenate([par[:, None], lo, hi], axis=1), axis=0, return_index=True)
+        return par[first], a[first], c[first]
 
     def to_parent(self, piece: np.ndarray, bary_in_piece: np.ndarray):
         """(input triangle, barycentrics in it) of points given in pieces: bary (..., 3)."""
@@ -266,6 +283,7 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
         ti, m2, off = _cuts(seg, tv, normals, e1, e2, size, gap, _pairs(seg, tv, gap, diag))
     n_in = len(tris)
     new_v, new_t, new_parent, new_bary = [], [], [], []
+    edge_parent, edge_a, edge_b = [], [], []
     replace = {}
     base = len(v)
     cut = np.zeros(n_in, dtype=bool)
@@ -289,6 +307,9 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
         for poly in pieces:
             uv = (poly - tri2[0]) @ inv.T
             bc = np.column_stack([1 - uv.sum(axis=1), uv])
+            edge_parent.append(np.full(len(bc), ids[t]))
+            edge_a.append(bc)
+            edge_b.append(np.roll(bc, -1, axis=0))
             for k in range(1, len(poly) - 1):
                 tri_bary.append(bc[[0, k, k + 1]])
         tri_bary = np.array(tri_bary)
@@ -315,7 +336,9 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
                 parent=np.concatenate([np.arange(n_in)] + new_parent),
                 bary=np.concatenate([bary] + new_bary), input_triangles=tris,
                 input_usable=np.asarray(usable, dtype=bool), cut=cut,
-                cover=np.full(len(triangles) + sum(len(t) for t in new_t), -1))
+                cover=np.full(len(triangles) + sum(len(t) for t in new_t), -1),
+                edges=(np.concatenate(edge_parent), np.concatenate(edge_a), np.concatenate(edge_b))
+                if edge_parent else ())
     prefer = np.zeros(n_in) if prefer is None else np.asarray(prefer, dtype=np.float64)
     out.cover = _coincident(out, np.asarray(usable, dtype=bool)[out.parent], prefer[out.parent], diag)
     if not cut.any() and (out.cover < 0).all():

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .hierarchy import children_of
+from .hierarchy import barycentric, children_of
 from .scene import AreaLight, BakePoints, PointLight, SpotLight, SunLight
 
 COARSE = 8.0  # texels between the nodes of the first mesh
@@ -41,6 +41,8 @@ EMITTER_POINTS = 64  # fixed points on the emitters for the visible share
 FLOOR = 0.02  # deviations are relative to max(local value, FLOOR * mean value)
 MAX_LEVEL = 14
 CHUNK = 8192  # nodes gathered and shadow-tested at a time
+TOUCH = 0.25  # of a sub-triangle's size: a contact line this close touches it (a lamp 1 mm under
+# a ceiling blurs the jump over about a millimetre, so a node just beside the line is half-way)
 
 # node order in a sub-triangle: corners 0, 1, 2, then midpoints of edges 01, 12, 20
 _MID = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.5, 0.0, 0.5]])
@@ -215,6 +217,53 @@ def visible_share(pts: BakePoints, emitters, caster):
     return seen / k
 
 
+class CutLines:
+    """Contact lines (solver.contact: where a block stands, a lamp under a ceiling) on the surface
+    triangles, in each one's barycentrics: values jump across them without any shadow test
+    seeing it, and a node on one holds the mean of both sides, which hides the jump from the
+    midpoint test. Sub-triangles they touch are split to the finest size."""
+
+    def __init__(self, surface: "Surface", parent, p0, p1):
+        parent = np.asarray(parent, dtype=np.int64).reshape(-1)
+        order = np.argsort(parent, kind="stable")
+        ps = parent[order]
+        lo = np.searchsorted(ps, surface.triangles)
+        count = np.searchsorted(ps, surface.triangles, side="right") - lo
+        self.start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+        self.count = count
+        owner = np.repeat(np.arange(len(surface)), count)
+        seg = order[np.repeat(lo, count) + np.arange(count.sum()) - np.repeat(self.start, count)]
+        corners = surface.corners[owner]
+        self.b0 = barycentric(corners, np.asarray(p0, dtype=np.float64).reshape(-1, 3)[seg])[:, 1:]
+        self.b1 = barycentric(corners, np.asarray(p1, dtype=np.float64).reshape(-1, 3)[seg])[:, 1:]
+
+    def touch(self, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        """(n,) bool: does a cut line of surface triangle tri (n,) touch sub-triangle bary (n, 3, 3)?"""
+        reps = self.count[tri]
+        sub = np.repeat(np.arange(len(tri)), reps)
+        seg = np.repeat(self.start[tri], reps) + np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        hit = _segment_touches(bary[sub][:, :, 1:], self.b0[seg], self.b1[seg])
+        return np.bincount(sub[hit], minlength=len(tri)) > 0
+
+
+def _segment_touches(tri, s0, s1, tol=TOUCH):
+    """(m,) bool: 2-D segments s0-s1 (m, 2) come within tol x the triangle's size of triangles
+    tri (m, 3, 2) (separating axes, each with that slack)."""
+    size = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    apart = np.zeros(len(tri), dtype=bool)
+    for k in range(3):
+        a, b, c = tri[:, k], tri[:, (k + 1) % 3], tri[:, (k + 2) % 3]
+        n = np.stack([a[:, 1] - b[:, 1], b[:, 0] - a[:, 0]], axis=1)
+        n *= -np.sign(np.einsum("nc,nc->n", c - a, n))[:, None]  # outward: the third corner behind
+        slack = tol * size * np.linalg.norm(n, axis=1)
+        apart |= (np.einsum("nc,nc->n", s0 - a, n) > slack) & (np.einsum("nc,nc->n", s1 - a, n) > slack)
+    d = s1 - s0
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    side = np.einsum("nkc,nc->nk", tri - s0[:, None], n)
+    slack = tol * size * np.linalg.norm(n, axis=1)
+    return ~(apart | (side.min(axis=1) > slack) | (side.max(axis=1) < -slack))
+
+
 def triangle_texels(uv_tris: np.ndarray) -> np.ndarray:
     """(T,) size of UV triangles (T, 3, 2) in UV units: max(sqrt(2 area), longest edge / 2)."""
     e1, e2 = uv_tris[:, 1] - uv_tris[:, 0], uv_tris[:, 2] - uv_tris[:, 0]
@@ -254,12 +303,13 @@ def _uniform(surface, levels):
 
 def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, finest=FINEST, tolerance=TOLERANCE,
           seed_points: BakePoints | None = None, seed_values: np.ndarray | None = None, check=None,
-          on_progress=None) -> Interpolant:
+          on_progress=None, cut_lines: CutLines | None = None) -> Interpolant:
     """Refine the sub-triangle meshes of ``surface`` and return the interpolant.
 
     gather(BakePoints) -> (n, 3) lighting. seed_points / seed_values: points already gathered
     (e.g. the bake's own final gather at ``first_points``). scene + caster: shadow-boundary
     test against the scene's emitters (skipped without them). check(): raises to cancel.
+    cut_lines: contact lines, refined to the finest size like shadow boundaries.
     """
     diag = float(np.linalg.norm(np.ptp(surface.corners.reshape(-1, 3), axis=0))) if len(surface) else 1.0
     cache = _NodeCache(diag)
@@ -336,6 +386,8 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
             room_v = (spacing / 2 >= finest) & deeper
             room_d = (spacing / 2 >= max(finest, VALUE_FINEST)) & deeper
             want_v, want_d = vdev > VISIBILITY_TOLERANCE, dev > tolerance
+            if cut_lines is not None:
+                want_v |= cut_lines.touch(a_tri[ev], a_bary[ev])
             split[ev] = (room_v & want_v) | (room_d & want_d)
             unresolved[ev] = (want_v | want_d) & ~split[ev]
         keep = np.flatnonzero(~split)

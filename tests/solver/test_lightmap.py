@@ -81,6 +81,39 @@ def test_a_jump_stays_within_two_texels_and_does_not_ring():
     assert interp.stats["unresolved"] > 0  # the leaves on the line are read piecewise linearly
 
 
+def test_contact_lines_are_refined_even_where_nodes_sit_on_them():
+    """A jump along x = 9/16 that is half-way exactly on the line (a lamp 1 mm under a ceiling:
+    the ceiling above the lamp's edge sees half the lamp). The first mesh (corners 1/8 apart)
+    has the midpoints of the edges across the line on it, so each such midpoint holds the mean
+    of its edge's ends and the midpoint test is blind (texels 8 from the line stay wrong).
+    Given as a contact line, it is refined to the finest size: no texel more than a texel and
+    a half from it is wrong."""
+    size = 128
+    x0 = 9 / 16
+    step = lambda p: np.where(np.abs(p[:, 0] - x0) < 1e-9, 0.6, np.where(p[:, 0] < x0, 1.0, 0.2))
+    corners, uv, surf, f = square(size, n=1)
+    tri, bary, _ = texel_centres(uv, f, size)
+    pts = np.einsum("nk,nkc->nc", bary, corners[tri])
+    dist_texels = np.abs(pts[:, 0] - x0) * size
+    lines = lightmap.CutLines(surf, [0, 1], [[x0, 0.0, 0.0]] * 2, [[x0, 1.0, 0.0]] * 2)
+    worst = {}
+    for name, cl in (("blind", None), ("lines", lines)):
+        got = lightmap.build(surf, field(step)[0], tolerance=0.05, cut_lines=cl).lookup(tri, bary)[:, 0]
+        wrong = np.abs(got - step(pts)) > 0.01
+        worst[name] = dist_texels[wrong].max(initial=0.0)
+    assert worst["blind"] > 4, worst
+    assert worst["lines"] <= lightmap.FINEST + 1.0, worst
+
+
+def test_segment_touch_test():
+    tri = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]] * 4)
+    s0 = np.array([[0.2, 0.2], [2.0, 2.0], [-1.0, 0.5], [0.6, 0.6]])
+    s1 = np.array([[0.3, 0.1], [3.0, 2.0], [2.0, 0.5], [1.0, 1.0]])
+    # inside; far away; crossing without an end inside; beyond the hypotenuse by 0.14 (size 1.41)
+    np.testing.assert_array_equal(lightmap._segment_touches(tri, s0, s1, tol=0.05), [True, False, True, False])
+    assert lightmap._segment_touches(tri[3:], s0[3:], s1[3:], tol=0.25)[0]
+
+
 def test_shadow_share_is_exact_and_drives_refinement_to_the_shadow_edge():
     """A unit square emitter at z = 2 over a floor, a small occluder at z = 1: the visible share is
     0 in the umbra, 1 far out, and the sub-triangles crossing the penumbra's edges are split."""
