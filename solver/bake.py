@@ -82,12 +82,13 @@ class Solution:
         return w
 
     def cut_lines(self):
-        """The contact cuts (solver.contact) as (input triangle (S,), world ends (S, 3), (S, 3))."""
+        """The contact cuts (solver.contact) as (input triangle (S,), world ends (S, 3), (S, 3),
+        height of the outline above the face (S,), metres)."""
         if self.split is None:
-            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
-        par, a, c = self.split.cut_lines()
+            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        par, a, c, height = self.split.cut_lines()
         t = np.asarray(self.scene.vertices, dtype=np.float64)[np.asarray(self.scene.triangles)[par]]
-        return par, np.einsum("nk,nkc->nc", a, t), np.einsum("nk,nkc->nc", c, t)
+        return par, np.einsum("nk,nkc->nc", a, t), np.einsum("nk,nkc->nc", c, t), height * self.frame.size
 
     def evaluate(self, points: BakePoints, on_event=None, cancel=None, pieces: bool = False):
         """points (world space) on Scene.triangles, or with pieces=True on this solution's tris_all."""

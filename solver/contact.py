@@ -43,7 +43,8 @@ class Split:
     input_usable: np.ndarray  # (T,) bool
     cut: np.ndarray  # (T,) bool: input triangles that were cut
     cover: np.ndarray  # (T',) the piece that stands for this one where two coincide, else -1
-    edges: tuple = ()  # (parent (E,), ends (E, 3), (E, 3)): the cut polygons' edges, before fanning
+    edges: tuple = ()  # (parent (E,), ends (E, 3), (E, 3), height (E,)): the cut polygons' edges
+    # before fanning, and how far the outline that made each stands off the face (inf: none did)
 
     def extend(self, per_input: np.ndarray) -> np.ndarray:
         """Per-input-triangle values (T, ...) -> per-piece values (T', ...)."""
@@ -107,19 +108,20 @@ class Split:
 
     def cut_lines(self):
         """The lines the cuts run along: (input triangle (S,), barycentrics of both ends in it
-        (S, 3) each), one per piece edge inside its parent (an edge two pieces share, once)."""
+        (S, 3) each, height (S,) of the outline above the face), one per piece edge inside its
+        parent (an edge two pieces share, once)."""
         if not self.edges or not len(self.edges[0]):
-            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
-        par, a, c = self.edges
+            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        par, a, c, height = self.edges
         # both ends on one side of the parent: its boundary; and only triangles that were cut
         inner = ~((a < 1e-9) & (c < 1e-9)).any(axis=1) & self.cut[par]
-        par, a, c = par[inner], a[inner], c[inner]
+        par, a, c, height = par[inner], a[inner], c[inner], height[inner]
         ka, kc = np.round(a * 1e9).astype(np.int64), np.round(c * 1e9).astype(np.int64)
         diff = kc - ka  # each edge's ends in lexicographic order, so both pieces' copies match
         first_a = diff[np.arange(len(diff)), np.argmax(diff != 0, axis=1)] >= 0
         lo, hi = np.where(first_a[:, None], ka, kc), np.where(first_a[:, None], kc, ka)
         _, first = np.unique(np.concatenate([par[:, None], lo, hi], axis=1), axis=0, return_index=True)
-        return par[first], a[first], c[first]
+        return par[first], a[first], c[first], height[first]
 
     def to_parent(self, piece: np.ndarray, bary_in_piece: np.ndarray):
         """(input triangle, barycentrics in it) of points given in pieces: bary (..., 3)."""
@@ -200,7 +202,8 @@ def _pairs(seg, tv, gap, diag):
 
 
 def _cuts(seg, tv, normals, e1, e2, size, gap, pairs):
-    """(triangle, line normal (2), offset) in each triangle's plane frame, one per distinct line."""
+    """(triangle, line normal (2), offset, height of the outline above the plane) in each
+    triangle's plane frame, one per distinct line."""
     ti, ei = pairs[:, 0], pairs[:, 1]
     o = tv[ti, 0]
     a, b = seg[ei, 0] - o, seg[ei, 1] - o
@@ -232,15 +235,19 @@ def _cuts(seg, tv, normals, e1, e2, size, gap, pairs):
         t1 = np.where((fd == 0) & (f0 < 0), -1.0, t1)
     overlaps = (t1 - t0) * dl > tol
     ok = near & crosses & overlaps
+    height = np.maximum(np.abs(np.einsum("nc,nc->n", a, n)), np.abs(np.einsum("nc,nc->n", b, n)))[ok]
     ti, m2, off = ti[ok], m2[ok], np.einsum("nc,nc->n", a2[ok], m2[ok])
     # one line per direction and offset (the collinear edges of a block's foot are one cut)
     flip = (m2[:, 0] < 0) | ((m2[:, 0] == 0) & (m2[:, 1] < 0))
     m2[flip] *= -1
     off[flip] *= -1
     key = np.column_stack([ti, np.round(m2 * 1e5), np.round(off / size[ti] * 1e5)]).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
-    first = np.sort(first)
-    return ti[first], m2[first], off[first]
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    lowest = np.full(len(first), np.inf)
+    np.minimum.at(lowest, inv.reshape(-1), height)  # of the collinear edges, the nearest to the plane
+    order = np.argsort(first)
+    first = first[order]
+    return ti[first], m2[first], off[first], lowest[order]
 
 
 def _split_polygon(poly, m, off, tol):
@@ -280,10 +287,10 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
     seg = _outline_edges(v, tris, ids, normals, diag)
     ti = np.zeros(0, dtype=np.int64)
     if len(seg):
-        ti, m2, off = _cuts(seg, tv, normals, e1, e2, size, gap, _pairs(seg, tv, gap, diag))
+        ti, m2, off, height = _cuts(seg, tv, normals, e1, e2, size, gap, _pairs(seg, tv, gap, diag))
     n_in = len(tris)
     new_v, new_t, new_parent, new_bary = [], [], [], []
-    edge_parent, edge_a, edge_b = [], [], []
+    edge_parent, edge_a, edge_b, edge_h = [], [], [], []
     replace = {}
     base = len(v)
     cut = np.zeros(n_in, dtype=bool)
@@ -292,6 +299,7 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
         t = ti[a]
         o, x, y = tv[t, 0], e1[t], e2[t]
         tri2 = np.stack([[(tv[t, k] - o) @ x, (tv[t, k] - o) @ y] for k in range(3)])
+        tol_line = 1e-6 * size[t]
         pieces = [tri2]
         for j in range(a, b):
             nxt = []
@@ -310,6 +318,11 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
             edge_parent.append(np.full(len(bc), ids[t]))
             edge_a.append(bc)
             edge_b.append(np.roll(bc, -1, axis=0))
+            # the line each edge lies on, for how far the outline that cut it stands off the face
+            q = np.roll(poly, -1, axis=0)
+            lines = np.arange(a, b)
+            on = (np.abs(poly @ m2[lines].T - off[lines]) < tol_line) & (np.abs(q @ m2[lines].T - off[lines]) < tol_line)
+            edge_h.append(np.where(on.any(axis=1), np.where(on, height[lines], np.inf).min(axis=1), np.inf))
             for k in range(1, len(poly) - 1):
                 tri_bary.append(bc[[0, k, k + 1]])
         tri_bary = np.array(tri_bary)
@@ -337,8 +350,8 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
                 bary=np.concatenate([bary] + new_bary), input_triangles=tris,
                 input_usable=np.asarray(usable, dtype=bool), cut=cut,
                 cover=np.full(len(triangles) + sum(len(t) for t in new_t), -1),
-                edges=(np.concatenate(edge_parent), np.concatenate(edge_a), np.concatenate(edge_b))
-                if edge_parent else ())
+                edges=(np.concatenate(edge_parent), np.concatenate(edge_a), np.concatenate(edge_b),
+                       np.concatenate(edge_h)) if edge_parent else ())
     prefer = np.zeros(n_in) if prefer is None else np.asarray(prefer, dtype=np.float64)
     out.cover = _coincident(out, np.asarray(usable, dtype=bool)[out.parent], prefer[out.parent], diag)
     if not cut.any() and (out.cover < 0).all():

@@ -13,7 +13,10 @@ values carry the gather's sampling noise (~2 % a point on the Cornell box), so v
 refinement stops where a quadratic is already finer than the noise. Texel samples then read the quadratic interpolant of their leaf; a
 leaf that still wanted splitting (a discontinuity such as the line where a box stands on the
 floor) is read piecewise linearly over its four halves instead, so the jump neither rings nor
-spreads beyond half a leaf.
+spreads beyond half a leaf. Contact lines (``CutLines``: where solver.contact cut a face along
+an outline lying on it) are refined like shadow edges whatever the values say, and where the
+outline touches the face (a block's foot: a step) the leaves they cross read each point from
+their nodes on its side of the line.
 
 Nodes are shared: a node on an edge between two triangles of equal shading normal is
 gathered once and serves both, so UV seams get the same value on both sides.
@@ -41,6 +44,7 @@ EMITTER_POINTS = 64  # fixed points on the emitters for the visible share
 FLOOR = 0.02  # deviations are relative to max(local value, FLOOR * mean value)
 MAX_LEVEL = 14
 CHUNK = 8192  # nodes gathered and shadow-tested at a time
+SAME_SIDE = 0.1  # of a leaf's size: nodes nearer a contact line than this count as on it
 TOUCH = 0.25  # of a sub-triangle's size: a contact line this close touches it (a lamp 1 mm under
 # a ceiling blurs the jump over about a millimetre, so a node just beside the line is half-way)
 
@@ -86,12 +90,15 @@ class Interpolant:
     values: np.ndarray  # (N, 3) lighting at the nodes
     linear: np.ndarray  # (S,) bool: leaves read piecewise linearly (unresolved at the finest size)
     stats: dict = field(default_factory=dict)
+    cut_lines: "CutLines | None" = None
+    on_line: np.ndarray | None = None  # (S,) bool: unresolved leaves a contact line touches
 
     def lookup(self, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """(n, 3) lighting at points given as surface triangle (n,) and barycentrics (n, 3)."""
         node = np.asarray(tri, dtype=np.int64).copy()  # roots are sub-triangles 0..T-1
         b = np.clip(np.asarray(bary, dtype=np.float64), 0.0, 1.0)
         b = b / np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
+        b_tri = b.copy()
         active = np.flatnonzero(self.child[node] >= 0)
         while len(active):
             which, b[active] = _descend(b[active])
@@ -109,6 +116,49 @@ class Interpolant:
             piece, lb = _descend(b[lin])
             corners = v[lin[:, None], _PIECES[piece]]  # (m, 3, 3)
             out[lin] = np.einsum("nk,nkc->nc", lb, corners)
+        if self.on_line is not None:
+            at = np.flatnonzero(self.on_line[node])
+            if len(at):
+                out[at] = self._same_side(np.asarray(tri, dtype=np.int64)[at], node[at], b_tri[at], v[at], out[at])
+        return out
+
+    def _same_side(self, tri, node, b, v, fallback):
+        """Values at points b (n, 3) of leaves a contact line crosses: the mean of the leaf's
+        nodes on the point's side of the nearest line (a node on the line holds the mean of both
+        sides and is left out), so the jump is not spread over the leaf; fallback where no node
+        is on that side."""
+        cl = self.cut_lines
+        reps = cl.count[tri]
+        pid = np.repeat(np.arange(len(tri)), reps)
+        seg = np.repeat(cl.start[tri], reps) + np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        p = b[pid, 1:]
+        a, d = cl.b0[seg], cl.b1[seg] - cl.b0[seg]
+        t = np.clip(np.einsum("nc,nc->n", p - a, d) / np.maximum(np.einsum("nc,nc->n", d, d), 1e-300), 0, 1)
+        gap = np.linalg.norm(p - a - t[:, None] * d, axis=1)
+        order = np.lexsort((gap, pid))
+        lead = order[np.concatenate([[True], pid[order][1:] != pid[order][:-1]])]
+        near = np.full(len(tri), -1)
+        near[pid[lead]] = seg[lead]
+        ok = near >= 0
+        out = fallback.copy()
+        if not ok.any():
+            return out
+        k = np.flatnonzero(ok)
+        a, d = cl.b0[near[k]], cl.b1[near[k]] - cl.b0[near[k]]
+        normal = np.stack([-d[:, 1], d[:, 0]], axis=1)
+        side = np.einsum("nc,nc->n", b[k, 1:] - a, normal)
+        nodes = np.einsum("jk,nkc->njc", _NODE_BARY, self.bary[node[k]])[:, :, 1:]  # (m, 6, 2)
+        node_side = np.einsum("njc,nc->nj", nodes - a[:, None], normal)
+        size = np.linalg.norm(self.bary[node[k]][:, 0, 1:] - self.bary[node[k]][:, 1, 1:], axis=1) \
+            * np.linalg.norm(normal, axis=1)
+        same = (node_side * np.sign(side)[:, None] > SAME_SIDE * size[:, None]) & (np.abs(side) > 0)[:, None]
+        # a line whose outline stands off the face blurs over about that height: read it as a
+        # step only where that is small against the leaf
+        leaf = np.einsum("nkj,njc->nkc", self.bary[node[k]], self.surface.corners[tri[k]])
+        sharp = cl.height[near[k]] < SAME_SIDE * np.linalg.norm(leaf[:, 1] - leaf[:, 0], axis=1)
+        have = same.any(axis=1) & sharp
+        mean = np.einsum("nj,njc->nc", same, v[k]) / np.maximum(same.sum(axis=1), 1)[:, None]
+        out[k[have]] = mean[have]
         return out
 
 
@@ -223,7 +273,7 @@ class CutLines:
     seeing it, and a node on one holds the mean of both sides, which hides the jump from the
     midpoint test. Sub-triangles they touch are split to the finest size."""
 
-    def __init__(self, surface: "Surface", parent, p0, p1):
+    def __init__(self, surface: "Surface", parent, p0, p1, height=None):
         parent = np.asarray(parent, dtype=np.int64).reshape(-1)
         order = np.argsort(parent, kind="stable")
         ps = parent[order]
@@ -236,6 +286,9 @@ class CutLines:
         corners = surface.corners[owner]
         self.b0 = barycentric(corners, np.asarray(p0, dtype=np.float64).reshape(-1, 3)[seg])[:, 1:]
         self.b1 = barycentric(corners, np.asarray(p1, dtype=np.float64).reshape(-1, 3)[seg])[:, 1:]
+        # metres the outline stands off the face: 0 for a block on a floor (a step), about a
+        # millimetre for a lamp under a ceiling (a ramp that wide); None: steps
+        self.height = np.zeros(len(seg)) if height is None else np.asarray(height, dtype=np.float64)[seg]
 
     def touch(self, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """(n,) bool: does a cut line of surface triangle tri (n,) touch sub-triangle bary (n, 3, 3)?"""
@@ -424,5 +477,13 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
     stats = {"nodes": int(len(vals)), "gathered": int(len(vals) - gathered_before), "seeded": gathered_before,
              "leaves": int((ch < 0).sum()), "unresolved": int(linear.sum()), "rounds": rounds,
              "max_level": int(np.concatenate(level_all).max(initial=0))}
+    on_line = None
+    if cut_lines is not None:
+        on_line = np.zeros(count, dtype=bool)
+        lin_ids = np.flatnonzero(linear)
+        tri_of = np.concatenate(tri_all)
+        if len(lin_ids):
+            on_line[lin_ids] = cut_lines.touch(tri_of[lin_ids], np.concatenate(bary_all)[lin_ids])
+        stats["on_contact_lines"] = int(on_line.sum())
     return Interpolant(surface, np.concatenate(bary_all), ch, np.concatenate(level_all), node_table,
-                       np.maximum(vals, 0.0), linear, stats)
+                       np.maximum(vals, 0.0), linear, stats, cut_lines, on_line)

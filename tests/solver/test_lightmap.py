@@ -105,6 +105,38 @@ def test_contact_lines_are_refined_even_where_nodes_sit_on_them():
     assert worst["lines"] <= lightmap.FINEST + 1.0, worst
 
 
+def test_leaves_on_a_contact_line_read_their_own_side():
+    """Points within a texel of a contact line where an outline touches the face (a block on a
+    floor; the line 0.3 texel off the node grid): the finest leaves it crosses are read from
+    their nodes on the point's side, so the step stays sharp; the piecewise-linear reading
+    spread it over the leaf (measured: 24 % of such points off by > 1 %, up to 0.29 texel from
+    the line)."""
+    from solver.hierarchy import barycentric
+    size = 128
+    x0 = 9 / 16 + 0.3 / size
+    step = lambda p: np.where(p[:, 0] < x0, 1.0, 0.2)
+    corners, uv, surf, f = square(size, n=1)
+    lines = lightmap.CutLines(surf, [0, 1], [[x0, 0.0, 0.0]] * 2, [[x0, 1.0, 0.0]] * 2)
+    rng = np.random.default_rng(0)
+    y = rng.uniform(0.05, 0.95, 4000)
+    off = (rng.random(4000) - 0.5) * 2 / size
+    p = np.stack([x0 + off, y, np.zeros_like(y)], 1)
+    t = np.zeros(len(p), dtype=np.int64)
+    t[barycentric(corners[t], p).min(axis=1) < -1e-12] = 1
+    interp = lightmap.build(surf, field(step)[0], tolerance=0.05, cut_lines=lines)
+    assert interp.stats["on_contact_lines"] > 0
+    bc = barycentric(corners[t], p)
+    err = np.abs(interp.lookup(t, bc)[:, 0] - step(p))
+    assert err.max() < 1e-9, (np.abs(off) * size)[err > 1e-9].max()
+    # an outline 1 cm off the face (a lamp hanging under a ceiling: the jump is a ramp about that
+    # wide, more than a tenth of these 8 mm leaves) is read piecewise linearly, as before
+    soft = lightmap.CutLines(surf, [0, 1], [[x0, 0.0, 0.0]] * 2, [[x0, 1.0, 0.0]] * 2, height=[0.01] * 2)
+    interp = lightmap.build(surf, field(step)[0], tolerance=0.05, cut_lines=soft)
+    got = interp.lookup(t, bc)
+    interp.on_line = None
+    np.testing.assert_array_equal(got, interp.lookup(t, bc))
+
+
 def test_segment_touch_test():
     tri = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]] * 4)
     s0 = np.array([[0.2, 0.2], [2.0, 2.0], [-1.0, 0.5], [0.6, 0.6]])
