@@ -321,7 +321,8 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
             # the line each edge lies on, for how far the outline that cut it stands off the face
             q = np.roll(poly, -1, axis=0)
             lines = np.arange(a, b)
-            on = (np.abs(poly @ m2[lines].T - off[lines]) < tol_line) & (np.abs(q @ m2[lines].T - off[lines]) < tol_line)
+            on = (np.abs(poly @ m2[lines].T - off[lines]) < tol_line) \
+                & (np.abs(q @ m2[lines].T - off[lines]) < tol_line)
             edge_h.append(np.where(on.any(axis=1), np.where(on, height[lines], np.inf).min(axis=1), np.inf))
             for k in range(1, len(poly) - 1):
                 tri_bary.append(bc[[0, k, k + 1]])

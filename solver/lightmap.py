@@ -128,9 +128,7 @@ class Interpolant:
         sides and is left out), so the jump is not spread over the leaf; fallback where no node
         is on that side."""
         cl = self.cut_lines
-        reps = cl.count[tri]
-        pid = np.repeat(np.arange(len(tri)), reps)
-        seg = np.repeat(cl.start[tri], reps) + np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        pid, seg = cl.pairs(tri)
         p = b[pid, 1:]
         a, d = cl.b0[seg], cl.b1[seg] - cl.b0[seg]
         t = np.clip(np.einsum("nc,nc->n", p - a, d) / np.maximum(np.einsum("nc,nc->n", d, d), 1e-300), 0, 1)
@@ -290,11 +288,16 @@ class CutLines:
         # millimetre for a lamp under a ceiling (a ramp that wide); None: steps
         self.height = np.zeros(len(seg)) if height is None else np.asarray(height, dtype=np.float64)[seg]
 
+    def pairs(self, tri: np.ndarray):
+        """(item, segment): every line of each item's surface triangle tri (n,)."""
+        reps = self.count[tri]
+        item = np.repeat(np.arange(len(tri)), reps)
+        seg = np.repeat(self.start[tri], reps) + np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        return item, seg
+
     def touch(self, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """(n,) bool: does a cut line of surface triangle tri (n,) touch sub-triangle bary (n, 3, 3)?"""
-        reps = self.count[tri]
-        sub = np.repeat(np.arange(len(tri)), reps)
-        seg = np.repeat(self.start[tri], reps) + np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        sub, seg = self.pairs(tri)
         hit = _segment_touches(bary[sub][:, :, 1:], self.b0[seg], self.b1[seg])
         return np.bincount(sub[hit], minlength=len(tri)) > 0
 
@@ -405,7 +408,7 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
     count = len(surface)
     active = np.arange(len(surface))
     forced = levels > 0
-    leaves, leaf_nodes, leaf_linear = [], [], []
+    leaves, leaf_nodes, leaf_linear, leaf_on_line = [], [], [], []
     gathered_before = sum(len(v) for v in values)
     rounds = 0
     mean_value = None
@@ -415,6 +418,7 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
         a_lev = np.concatenate(level_all)[active]
         split = forced.copy()
         unresolved = np.zeros(len(active), dtype=bool)
+        touched = np.zeros(len(active), dtype=bool)
         nodes = np.full((len(active), 6), -1, np.int64)
         ev = np.flatnonzero(~forced)
         if len(ev):
@@ -440,13 +444,15 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
             room_d = (spacing / 2 >= max(finest, VALUE_FINEST)) & deeper
             want_v, want_d = vdev > VISIBILITY_TOLERANCE, dev > tolerance
             if cut_lines is not None:
-                want_v |= cut_lines.touch(a_tri[ev], a_bary[ev])
+                touched[ev] = cut_lines.touch(a_tri[ev], a_bary[ev])
+                want_v |= touched[ev]
             split[ev] = (room_v & want_v) | (room_d & want_d)
             unresolved[ev] = (want_v | want_d) & ~split[ev]
         keep = np.flatnonzero(~split)
         leaves.append(active[keep])
         leaf_nodes.append(nodes[keep])
         leaf_linear.append(unresolved[keep])
+        leaf_on_line.append((unresolved & touched)[keep])
         s = np.flatnonzero(split)
         if len(s):
             kids = children_of(a_bary[s]).reshape(-1, 3, 3)
@@ -478,12 +484,9 @@ def build(surface: Surface, gather, scene=None, caster=None, coarse=COARSE, fine
              "leaves": int((ch < 0).sum()), "unresolved": int(linear.sum()), "rounds": rounds,
              "max_level": int(np.concatenate(level_all).max(initial=0))}
     on_line = None
-    if cut_lines is not None:
+    if cut_lines is not None:  # unresolved leaves a contact line crosses: read side by side
         on_line = np.zeros(count, dtype=bool)
-        lin_ids = np.flatnonzero(linear)
-        tri_of = np.concatenate(tri_all)
-        if len(lin_ids):
-            on_line[lin_ids] = cut_lines.touch(tri_of[lin_ids], np.concatenate(bary_all)[lin_ids])
+        on_line[np.concatenate(leaves)] = np.concatenate(leaf_on_line)
         stats["on_contact_lines"] = int(on_line.sum())
     return Interpolant(surface, np.concatenate(bary_all), ch, np.concatenate(level_all), node_table,
                        np.maximum(vals, 0.0), linear, stats, cut_lines, on_line)
