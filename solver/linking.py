@@ -133,6 +133,8 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
     vis = np.ones(n)
     test = np.flatnonzero(g0 > 0)
     if len(test):
+        # stratified random ends on both (fixed start points would see a partly hidden element
+        # only from inside: a ceiling above a lamp 1 cm under it sees the room from its rim)
         targets = sample_triangles(tb[test], VIS_RAYS, rng)
         starts = xq[test][:, np.arange(VIS_RAYS) % q]
         ok = caster.visible(starts.reshape(-1, 3), targets.reshape(-1, 3),
@@ -171,7 +173,11 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     G = g0 * vis
     # members hidden from the other end would still get their area's share of the flux
     # (clusters spread it per area): a partly visible cluster link is wrong by up to g0
-    dG = G * rel + g0 * partial + blind
+    # no ray of n getting through still leaves a visible share of about 1 / (n + 1) possible (a
+    # slit: a ceiling over a lamp 1 cm under it sends ~10 % of its light out past the rim, which
+    # rays between random members rarely find): hidden cluster links keep that as their error,
+    # so refinement looks again where it matters (element links, far more numerous, do not)
+    dG = G * rel + g0 * partial + blind + g0 * (vis == 0) / (CLUSTER_RAYS + 1)
     ok = np.ones(len(G), dtype=bool)
     if partial_out is not None:
         partial_out.append(live[partial])

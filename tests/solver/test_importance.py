@@ -39,9 +39,10 @@ def test_elements_concentrate_in_the_seen_room():
 def test_in_view_error_is_lower_with_importance_at_equal_elements():
     """At a small element budget (800: ~650 elements) the camera's room bakes closer to a fine
     view-independent bake with importance on than off: mean relative RMS over three seeds
-    1.39 % vs 1.58 % (measured; per seed 1.56/1.33/1.27 vs 1.71/1.38/1.64). With larger budgets
-    both reach the final gather's own ~1 % (6000: 1.07 % both), so the gain shows only where
-    elements are scarce."""
+    2.02 % vs 2.16 % (measured 2026-12-13; per seed 1.82/2.19/2.04 vs 2.15/2.25/2.10; 1.39 % vs
+    1.58 % before hidden cluster links kept an error in solver/linking.py, which changed the
+    reference as well). With larger budgets both reach the final gather's own ~1 %, so the gain
+    shows only where elements are scarce."""
     s = two_rooms()
     pts = centroid_points(s)
     seen = pts.positions[:, 0] < 0.999
