@@ -10,6 +10,7 @@ from . import lights as lightmod
 from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
+from .estimate import pick, point_error, relative_rms, remaining_error
 from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric
@@ -110,6 +111,19 @@ class Solution:
             return tuple(np.where(broken[:, None], 0.0, x) for x in res)
         finally:
             caster.close()
+
+
+def _change_at_points(t, b, prev, direct, rho, patch, in_view):
+    """Relative RMS change of the reflected light at the bake points' leaf patches `patch` that
+    the round which turned prev into b made (in view only, if given): the transport carries
+    the change of the sources to the receivers as the final gather will."""
+    if in_view is not None:
+        patch = patch[in_view]
+    if len(patch) == 0:
+        return 0.0
+    light = rho[patch] * (t.irradiance(b)[patch] + direct[t.leaves].reshape(-1, b.shape[1])[patch])
+    moved = rho[patch] * t.irradiance(b - prev)[patch]
+    return relative_rms(moved, light)
 
 
 def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
@@ -317,11 +331,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                     hits = None
             else:
                 rep.warn("detector", "no camera: baking view-independently (importance off)")
+        in_view = None  # (2 roots,) face sides the camera sees: the points the final estimate is for
         if hits is None:
             report.skip("importance", "view-independent bake (importance off or no camera)")
             report.importance = False
         else:
             report.importance = True
+            in_view = np.bincount(2 * hits.triangle + hits.side, minlength=2 * len(tris)) > 0
 
         # first shot from lights and the world, per element side
         def element_direct(ids):
@@ -384,6 +400,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             return where[h.locate(root_ids, bary)]
 
         b_node_prev = None
+        point_change = []  # per round: the change it made at the bake points (solver.estimate)
+        bake_in_view = None if in_view is None else in_view[2 * bake_root + bake_side]
         eps = None
         work_before = 0
         budget_hit = False
@@ -429,10 +447,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 if hits is not None:
                     seen = seen * (psi > 0)
                 change = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
+                point_change.append(_change_at_points(t, b, prev, direct, rho, 2 * pos_of(bake_root, bake_bary)
+                                                      + bake_side, bake_in_view))
                 est = CHANGE_TO_ERROR * change
             b_node_prev = b_node[:t.n_elem]
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
+                             point_change=point_change[-1] if rnd > 0 else None,
                              response_epsi=resp_epsi,
                              cg_iterations=[s[0] for s in stats_b] + [s[0] for s in stats_p],
                              residual=max([s[1] for s in stats_b + stats_p], default=0.0))
@@ -496,7 +517,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         rep.status("gather", f"final gather at {len(points.positions)} points", 0.7)
         res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct,
                            hits is not None, clusters,
-                           lights, env, caster, rng, channels, rep, report)
+                           lights, env, caster, rng, channels, rep, report,
+                           estimate={"solution": remaining_error(point_change), "in_view": in_view})
         report.add_stage("gather")
     finally:
         caster.close()
@@ -510,7 +532,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
 
 
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, clusters, lights, env,
-                 caster, rng, channels, rep, report):
+                 caster, rng, channels, rep, report, estimate=None):
+    """(combined, lighting) at the points; with estimate ({"solution": the solution part of the
+    estimate, "in_view": (2 roots,) bool or None}) also report.estimate (solver.estimate)."""
     pos_in = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
     nrm_in = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
     tri_in = np.asarray(points.triangles, dtype=np.int64).reshape(-1)
@@ -536,6 +560,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
     # importance of the leaf under each point decides whether it is gathered
     gather = np.ones(len(pos), dtype=bool)
     leaf_patch = np.full(len(pos), -1)
+    side_of = np.zeros(len(pos), dtype=np.int64)
     on = k >= 0
     if on.any():
         leaf = h.locate(k[on], _unit_bary(barycentric(v[tris_all[to_kept >= 0][k[on]]], pos[on])))
@@ -543,6 +568,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
         lpos[t.leaves] = np.arange(len(t.leaves))
         side = (np.einsum("nc,nc->n", nrm[on], h.normal[leaf]) < 0).astype(np.int64)
         leaf_patch[on] = 2 * lpos[leaf] + side
+        side_of[on] = side
         if use_imp:
             # importance of the point's input-triangle side, not of its leaf: a leaf too small to
             # catch a camera ray (and lit by no reflection) has zero importance yet is in view
@@ -562,6 +588,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
     p = pos + inward * 1e-5 * caster.diagonal + nrm * caster.offset
     irr = np.zeros((len(pos), channels))
     g = np.flatnonzero(gather)
+    b_node = None
     if len(g):
         b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
         irr[g] = gather_irradiance(p[g], nrm[g], h, b_node, caster, rng, rep,
@@ -574,10 +601,28 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
         h_leaf = t.irradiance(b) + direct[t.leaves].reshape(-1, channels)
         irr[s] = h_leaf[leaf_patch[s]]
     irr = np.maximum(irr, 0.0)
-    e3 = np.repeat(irr, 3, axis=1) if channels == 1 else irr
-    lit = e3 / np.pi
+
+    def rgb(x):
+        return np.repeat(x, 3, axis=1) if channels == 1 else x
+
+    lit = rgb(irr) / np.pi
     safe_tri = np.clip(tri, 0, None)
     rho_p = np.where((tri >= 0)[:, None], rho_all[safe_tri], 0.0)
     emit_p = np.where((tri >= 0)[:, None], emit_all[safe_tri], 0.0)
     comb = emit_p + rho_p * lit
+    if estimate is not None:
+        # the points the estimate is for: gathered, and on a face side the camera sees
+        sel = g[leaf_patch[g] >= 0]
+        if estimate.get("in_view") is not None:
+            sel = sel[estimate["in_view"][2 * k[sel] + side_of[sel]]]
+        twice = pick(sel, rng)
+        again = np.zeros((len(twice), channels))
+        if len(twice):
+            again = gather_irradiance(p[twice], nrm[twice], h, b_node, caster, np.random.default_rng(rng.integers(2**63)),
+                                      rep, None, clusters)
+            if lights or env.max() > 0:
+                again += lightmod.direct_irradiance(p[twice], nrm[twice], lights, env, caster, rng,
+                                                    POINT_LIGHT_SAMPLES, rep)[:, :channels]
+        report.estimate = point_error(rho_p[twice] * lit[twice], rho_p[twice] * rgb(np.maximum(again, 0.0)) / np.pi,
+                                      estimate["solution"], len(sel))
     return comb[inverse], lit[inverse]

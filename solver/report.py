@@ -20,6 +20,7 @@ class RunReport:
         # input triangles cut along the outlines of geometry touching them (solver/contact.py)
         self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
         self.link_budget = {"max_links": 0, "first_links": 0, "first_links_capped": False}
+        self.estimate = None  # the final estimate at the bake points (solver.estimate)
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
@@ -51,7 +52,8 @@ class RunReport:
             "ray_seconds": float(caster.seconds),
             "rays_per_second": float(caster.rays_cast / caster.seconds) if caster.seconds > 0 else 0.0,
             "embree_share": float(caster.seconds / seconds) if seconds > 0 else 0.0,
-            "estimated_error": float(last.get("estimated_error", 0.0)),
+            "estimated_error": float(self.estimate["estimated_error"] if self.estimate
+                                     else last.get("estimated_error", 0.0)),
         }
 
     def as_dict(self) -> dict:
@@ -68,6 +70,7 @@ class RunReport:
                                   "relative_difference": abs(rb - ep) / max(abs(rb), 1e-300)},
             "contact_cuts": self.contact_cuts,
             "link_budget": self.link_budget,
+            "estimate": self.estimate,
             "skipped": self.skipped,
             "warnings": self.warnings,
         }

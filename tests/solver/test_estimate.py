@@ -1,0 +1,51 @@
+"""The final error estimate at the bake points (solver/estimate.py)."""
+import numpy as np
+
+from scenes import Builder, vertex_points
+from solver import Settings, bake
+from solver.estimate import remaining_error
+
+
+def test_remaining_error_extrapolates_the_last_rounds():
+    """Exact arithmetic: r = last change / the one before, left = change r / (1 - r), r <= 0.9."""
+    assert remaining_error([]) == 0.0
+    assert remaining_error([0.02]) == 0.02
+    assert np.isclose(remaining_error([0.04, 0.02]), 0.02)  # r = 1/2
+    assert np.isclose(remaining_error([0.01, 0.02]), 0.02 * 9)  # growing: r capped at 0.9
+
+
+def floor_under_lamp(blocker: bool):
+    """A 2 x 2 m floor (8 x 8 cells) under a 0.5 m square lamp at 1 m, with or without a small
+    plate half-way that shadows part of the floor (partial visibility: shadow rays decide)."""
+    b = Builder()
+    b.grid((-1, -1, 0), (2, 0, 0), (0, 2, 0), n=8, rho=(0.5, 0.5, 0.5))
+    b.grid((-0.25, 0.25, 1), (0.5, 0, 0), (0, -0.5, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
+    if blocker:
+        b.grid((-0.2, -0.2, 0.5), (0.4, 0, 0), (0, 0.4, 0), n=2, rho=(0.5, 0.5, 0.5))
+    return b.scene()
+
+
+def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_with_them():
+    """Without occlusion the gather is deterministic (exact contour form factors): the noise part
+    is 0 to rounding. With a blocker, shadow rays make it random. The noise part is the final
+    gather's share of the run-to-run spread (RMS difference between bakes with different seeds
+    / sqrt(2)); the hierarchy's own sampling (link visibility, escape rays) adds about as much
+    again, which it does not see: measured 2026-12-13, noise part 0.16 % against a spread of
+    0.36 % (4 seed pairs: 0.34-0.38 %). Bar: between 1/4 and 1 of the spread, so it is neither
+    absent nor more than the whole."""
+    s = floor_under_lamp(False)
+    pts = vertex_points(s)
+    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.05))
+    est = r.report["estimate"]
+    assert est["noise"] < 1e-9, est
+    assert r.report["totals"]["estimated_error"] == est["estimated_error"]
+
+    s = floor_under_lamp(True)
+    pts = vertex_points(s)
+    floor = pts.positions[:, 2] < 1e-6
+    runs = [bake(s, pts, Settings(use_importance=False, error_threshold=0.05, seed=seed)) for seed in range(8)]
+    spread = [np.sqrt(((a.lighting - b.lighting)[floor] ** 2).sum() / (a.lighting[floor] ** 2).sum()) / np.sqrt(2)
+              for a, b in zip(runs[0::2], runs[1::2])]
+    noise = np.mean([x.report["estimate"]["noise"] for x in runs])
+    print(f"noise part {noise:.4f}, spread between seeds {np.mean(spread):.4f}")
+    assert 0.25 < noise / np.mean(spread) < 1.0, (noise, spread)
