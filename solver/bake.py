@@ -28,6 +28,8 @@ MAX_ROUNDS = 12
 # Refinement converges roughly geometrically (factor r ~ 0.75 per round on the Cornell box), so
 # the error left after a round that changed the solution by d is about d r / (1 - r) = 3 d.
 CHANGE_TO_ERROR = 3.0
+EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off an edge where its face ends
+FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
 MIN_GROWTH = 1.2  # a round must grow leaves + links by this factor before its change counts
 ESCAPE_RAYS = 16
@@ -60,6 +62,7 @@ class Solution:
     to_kept: np.ndarray
     rho_all: np.ndarray
     emit_all: np.ndarray
+    face_ends: np.ndarray  # (T', 3) bool: edges where a face ends (the gather keeps points off them)
     hierarchy: Hierarchy
     transport: Transport
     b: np.ndarray  # (2 leaves, channels) radiosity per leaf side
@@ -104,7 +107,7 @@ class Solution:
         caster = RayCaster(self.v, self.tris_all[self.to_kept >= 0], self.settings.threads)
         try:
             rng = np.random.default_rng(self.settings.seed + 1)
-            res = _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all,
+            res = _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all, self.face_ends,
                                self.hierarchy, self.transport, self.b, self.psi, self.direct,
                                self.use_importance, self.clusters, self.lights, self.environment, caster, rng,
                                self.channels, rep, report)
@@ -124,6 +127,56 @@ def _change_at_points(t, b, prev, direct, rho, patch, in_view):
     light = rho[patch] * (t.irradiance(b)[patch] + direct[t.leaves].reshape(-1, b.shape[1])[patch])
     moved = rho[patch] * t.irradiance(b - prev)[patch]
     return relative_rms(moved, light)
+
+
+def _nudge(pos, tri, on, v, tris_all, face_ends, caster):
+    """Points moved off the edges of their triangles (tris_all[tri]) into the face: 1e-5 of the
+    diagonal toward the centroid, and then, where that leaves a point closer than EDGE_CLEARANCE to
+    an edge where its face ends (no coplanar triangle beyond it), straight off that edge (moved
+    toward the centroid only, a corner of a 0.1 mm x 0.5 m strip under a ceiling went along the
+    strip, stayed on the ceiling's plane and saw nothing). Points off any triangle stay."""
+    tv = v[tris_all[np.clip(tri, 0, None)]]
+    centre = tv.mean(axis=1)
+    span = np.linalg.norm(centre - pos, axis=1, keepdims=True)
+    p = pos + (centre - pos) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
+    ends = face_ends[np.clip(tri, 0, None)]  # (P, 3): edge k (opposite corner k) ends the face
+    normal = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    clear = EDGE_CLEARANCE * caster.diagonal
+    for k in range(3):
+        a, b = tv[:, (k + 1) % 3], tv[:, (k + 2) % 3]
+        inward = np.cross(normal, b - a)  # in the plane, toward corner k (counter-clockwise order)
+        inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-300)
+        inward *= np.sign(np.einsum("nc,nc->n", tv[:, k] - a, inward))[:, None]
+        short = np.maximum(clear - np.einsum("nc,nc->n", p - a, inward), 0.0)
+        p += (ends[:, k] * short)[:, None] * inward
+    return np.where(on[:, None], p, pos)
+
+
+def _face_ends(v, tris):
+    """(T, 3) bool: edge k of each triangle (opposite corner k) is not shared with a coplanar
+    triangle facing the same way: the face ends there (a room's corner, an object's rim)."""
+    tv = v[tris]
+    normal = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    a = np.roll(tv, -1, axis=1).reshape(-1, 3)  # edge k runs from corner k+1 to corner k+2
+    b = np.roll(tv, 1, axis=1).reshape(-1, 3)
+    d = np.sign(a - b)
+    a_first = d[np.arange(len(d)), np.argmax(d != 0, axis=1)] < 0  # lexicographic order of the ends
+    key = np.concatenate([np.where(a_first[:, None], a, b), np.where(a_first[:, None], b, a)], axis=1)
+    _, edge = np.unique(key, axis=0, return_inverse=True)
+    edge = edge.reshape(-1)
+    # every pair of uses of one edge (few per edge): coplanar and facing the same way continues the face
+    order = np.argsort(edge, kind="stable")
+    start = np.searchsorted(edge[order], edge[order])
+    count = np.bincount(edge)[edge[order]]
+    me = np.repeat(order, count)
+    other = order[np.repeat(start, count) + np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)]
+    n = np.repeat(normal, 3, axis=0)
+    same = (me != other) & (np.einsum("nc,nc->n", n[me], n[other]) > FACE_COS)
+    continues = np.zeros(len(edge), dtype=bool)
+    continues[me[same]] = True
+    return ~continues.reshape(-1, 3)
 
 
 def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
@@ -515,7 +568,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
 
         # final gather at the bake points
         rep.status("gather", f"final gather at {len(points.positions)} points", 0.7)
-        res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct,
+        face_ends = _face_ends(v, tris_all)
+        res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct,
                            hits is not None, clusters,
                            lights, env, caster, rng, channels, rep, report,
                            estimate={"solution": remaining_error(point_change), "in_view": in_view})
@@ -525,14 +579,14 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     report.finish(caster, h, links)
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
-    solution = Solution(world_scene, settings, v, tris_all, to_kept, rho_all, emit_all, h, t, b, psi, direct,
+    solution = Solution(world_scene, settings, v, tris_all, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct,
                         hits is not None, clusters, lights, env, channels, split, frame)
     combined, lighting = (np.where(broken[:, None], 0.0, x) for x in res)
     return BakeResult(combined, lighting, report.as_dict(), h, solution)
 
 
-def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, direct, use_imp, clusters, lights, env,
-                 caster, rng, channels, rep, report, estimate=None):
+def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct, use_imp, clusters,
+                 lights, env, caster, rng, channels, rep, report, estimate=None):
     """(combined, lighting) at the points; with estimate ({"solution": the solution part of the
     estimate, "in_view": (2 roots,) bool or None}) also report.estimate (solver.estimate)."""
     pos_in = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
@@ -582,10 +636,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, h, t, b, psi, 
     if n_skip:
         report.skip("gather", f"{n_skip} bake points have zero importance: element values used, no gather")
     # nudge into the face and off it, so points on edges see neighbouring faces from inside
-    centre = np.where(on[:, None], v[tris_all[np.clip(tri, 0, None)]].mean(axis=1), pos)
-    inward = centre - pos
-    inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-300)
-    p = pos + inward * 1e-5 * caster.diagonal + nrm * caster.offset
+    p = _nudge(pos, tri, on, v, tris_all, face_ends, caster) + nrm * caster.offset
     irr = np.zeros((len(pos), channels))
     g = np.flatnonzero(gather)
     b_node = None

@@ -418,6 +418,45 @@ def test_sliver_faces_aspect_1e4(plain_floor):
     _compare_floor(polys, xy, plain_floor["line"], 0.03, "slivers")
 
 
+def _room_with_top_strip(strip):
+    """The lit room (n = 2), its y = 0 wall's top `strip` metres a face row of its own (0: none)."""
+    b = Builder()
+    X, Y, Z = np.eye(3)
+    lo = np.zeros(3)
+    for o, u, v in [(lo, Y, X), (lo + Z, X, Y), (lo + Y, Z, X), (lo, Z, Y), (lo + X, Y, Z)]:
+        b.grid(o, v, u, 2, (0.6,) * 3)
+    b.grid(lo, Z * (1 - strip), X, 2, (0.6,) * 3)
+    if strip:
+        b.grid(lo + Z * (1 - strip), Z * strip, X, 2, (0.6,) * 3)
+    b.grid((0.35, 0.35, 0.8), (0, 0.3, 0), (0.3, 0, 0), n=1, rho=(0, 0, 0), emit=(5.0,) * 3)
+    return b.scene()
+
+
+def test_corners_of_a_tenth_of_a_millimetre_strip_along_the_ceiling():
+    """A wall whose top 0.1 mm is a row of faces of its own (a bevel, a trim): the corners on the
+    ceiling line are baked as the plain wall's are, within 5 % (bakes of the two meshes differ by
+    ~1-2 % per point). They sat on the ceiling's plane before: pushed 1e-5 of the diagonal toward
+    the centroid of a 0.1 mm x 0.5 m triangle, they moved along the edge, not off it, saw nothing
+    and baked 0."""
+    results = {}
+    for strip in (0.0, 1e-4):
+        s = _room_with_top_strip(strip)
+        t = s.vertices[s.triangles]
+        n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        top = (t[:, :, 2] > 1 - 1e-9) & (np.abs(t[:, :, 1]) < 1e-9) & (n[:, None, 1] > 0.5)
+        tri, corner = np.nonzero(top)
+        pts = BakePoints(t[tri, corner], n[tri], tri)
+        r = bake(s, pts, Settings(**QUICK))
+        key = np.round(pts.positions[:, 0] * 1e6).astype(np.int64)
+        results[strip] = {k: r.combined[key == k, 0].mean() for k in np.unique(key)}
+    plain, strip = results[0.0], results[1e-4]
+    rel = np.array([strip[k] / plain[k] - 1 for k in plain])
+    print(f"strip corners vs plain wall corners: {np.round(rel, 4)}")
+    assert min(strip.values()) > 0
+    assert np.abs(rel).max() < 0.05
+
+
 def test_faces_of_area_1e12(plain_floor):
     """Micro-faces of 1e-6 m x 1e-6 m (1e-12 m^2) lying on the floor at the probe points:
     the floor around them bakes as the plain floor within 3 %, and they themselves get a
