@@ -13,7 +13,7 @@ from .gather import gather_irradiance
 from .estimate import pick, point_error, relative_rms, remaining_error
 from .contact import Split, split_contacts
 from .frame import Frame
-from .hierarchy import QUAD_BARY, Hierarchy, barycentric
+from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .cluster import Clusters, build_clusters, enclosed_patches
 from .linking import initial_links, link_budget, link_errors, refine
 from .report import RunReport
@@ -136,12 +136,10 @@ def _nudge(pos, tri, on, v, tris_all, face_ends, caster):
     toward the centroid only, a corner of a 0.1 mm x 0.5 m strip under a ceiling went along the
     strip, stayed on the ceiling's plane and saw nothing). Points off any triangle stay."""
     tv = v[tris_all[np.clip(tri, 0, None)]]
-    centre = tv.mean(axis=1)
+    _, normal, centre = triangle_frames(tv)
     span = np.linalg.norm(centre - pos, axis=1, keepdims=True)
     p = pos + (centre - pos) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
     ends = face_ends[np.clip(tri, 0, None)]  # (P, 3): edge k (opposite corner k) ends the face
-    normal = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
     clear = EDGE_CLEARANCE * caster.diagonal
     for k in range(3):
         a, b = tv[:, (k + 1) % 3], tv[:, (k + 2) % 3]
@@ -157,8 +155,7 @@ def _face_ends(v, tris):
     """(T, 3) bool: edge k of each triangle (opposite corner k) is not shared with a coplanar
     triangle facing the same way: the face ends there (a room's corner, an object's rim)."""
     tv = v[tris]
-    normal = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    _, normal, _ = triangle_frames(tv)
     a = np.roll(tv, -1, axis=1).reshape(-1, 3)  # edge k runs from corner k+1 to corner k+2
     b = np.roll(tv, 1, axis=1).reshape(-1, 3)
     d = np.sign(a - b)
@@ -495,13 +492,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 prev = b_node_prev[np.repeat(2 * was, 2) + np.tile([0, 1], len(leaves))]
                 # weighted by how much the bake points see each patch (K^T n): the final
                 # gather takes the first bounce itself, so only sources seen from them matter
-                seen = t.apply(np.bincount(2 * pos_of(bake_root, bake_bary) + bake_side, minlength=t.n)
-                               / t.area_leaf)[:, None]
+                bake_patch = 2 * pos_of(bake_root, bake_bary) + bake_side
+                seen = t.apply(np.bincount(bake_patch, minlength=t.n) / t.area_leaf)[:, None]
                 if hits is not None:
                     seen = seen * (psi > 0)
                 change = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
-                point_change.append(_change_at_points(t, b, prev, direct, rho, 2 * pos_of(bake_root, bake_bary)
-                                                      + bake_side, bake_in_view))
+                point_change.append(_change_at_points(t, b, prev, direct, rho, bake_patch, bake_in_view))
                 est = CHANGE_TO_ERROR * change
             b_node_prev = b_node[:t.n_elem]
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
@@ -639,14 +635,18 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     p = _nudge(pos, tri, on, v, tris_all, face_ends, caster) + nrm * caster.offset
     irr = np.zeros((len(pos), channels))
     g = np.flatnonzero(gather)
-    b_node = None
-    if len(g):
-        b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
-        irr[g] = gather_irradiance(p[g], nrm[g], h, b_node, caster, rng, rep,
-                                   lambda f: rep.progress("gather", 0.7 + 0.25 * f), clusters)
+    b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
+
+    def gathered(ids, gen, on_progress=None):
+        """(len(ids), C) irradiance at points ids: the hierarchy's light and the lights'."""
+        e = gather_irradiance(p[ids], nrm[ids], h, b_node, caster, gen, rep, on_progress, clusters)
         if lights or env.max() > 0:
-            irr[g] += lightmod.direct_irradiance(p[g], nrm[g], lights, env, caster, rng, POINT_LIGHT_SAMPLES,
-                                                 rep)[:, :channels]
+            e += lightmod.direct_irradiance(p[ids], nrm[ids], lights, env, caster, gen, POINT_LIGHT_SAMPLES,
+                                            rep)[:, :channels]
+        return e
+
+    if len(g):
+        irr[g] = gathered(g, rng, lambda f: rep.progress("gather", 0.7 + 0.25 * f))
     s = np.flatnonzero(~gather)
     if len(s):
         h_leaf = t.irradiance(b) + direct[t.leaves].reshape(-1, channels)
@@ -667,13 +667,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         if estimate.get("in_view") is not None:
             sel = sel[estimate["in_view"][2 * k[sel] + side_of[sel]]]
         twice = pick(sel, rng)
-        again = np.zeros((len(twice), channels))
-        if len(twice):
-            again = gather_irradiance(p[twice], nrm[twice], h, b_node, caster, np.random.default_rng(rng.integers(2**63)),
-                                      rep, None, clusters)
-            if lights or env.max() > 0:
-                again += lightmod.direct_irradiance(p[twice], nrm[twice], lights, env, caster, rng,
-                                                    POINT_LIGHT_SAMPLES, rep)[:, :channels]
+        again = gathered(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
         report.estimate = point_error(rho_p[twice] * lit[twice], rho_p[twice] * rgb(np.maximum(again, 0.0)) / np.pi,
                                       estimate["solution"], len(sel))
     return comb[inverse], lit[inverse]
