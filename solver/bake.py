@@ -18,7 +18,7 @@ from .cluster import Clusters, build_clusters, enclosed_patches
 from .linking import initial_links, link_budget, link_errors, refine
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
-from .solve import Transport, solve_importance, solve_radiosity
+from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_importance, solve_radiosity
 from .visibility import RayCaster
 
 MAX_REFLECTANCE = 0.999
@@ -114,6 +114,19 @@ class Solution:
             return tuple(np.where(broken[:, None], 0.0, x) for x in res)
         finally:
             caster.close()
+
+
+def _dual_solve(t, rho, emitted, r, guess_b, guess_psi, tolerance, check):
+    """Radiosity and (with detector values r) importance on one hierarchy, and the response
+    pair <R, B>, <E, Psi>; without r, Psi is the leaf area (view-independent)."""
+    b, stats_b = solve_radiosity(t, rho, emitted, guess=guess_b, check=check, tolerance=tolerance)
+    if r is None:
+        psi = np.repeat(t.area_leaf[:, None], rho.shape[1], axis=1)
+        resp = float((psi * b).sum(axis=0).mean())
+        return b, psi, stats_b, [], resp, resp
+    psi, stats_p = solve_importance(t, rho, r, guess=guess_psi, check=check, tolerance=tolerance)
+    return (b, psi, stats_b, stats_p, float((r[:, None] * b).sum(axis=0).mean()),
+            float((emitted * psi).sum(axis=0).mean()))
 
 
 def _change_at_points(t, b, prev, direct, rho, patch, in_view):
@@ -463,20 +476,22 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             rho = np.repeat(rho_c[root], 2, axis=0)
             emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
             t.scale = _closure(t, escape[leaves].reshape(-1))
-            b, stats_b = solve_radiosity(t, rho, emitted, check=rep.check)
+            r = None
             if hits is not None:
                 pos = np.full(len(h), -1)
                 pos[leaves] = np.arange(len(leaves))
                 where = 2 * pos[h.locate(hits.triangle, hits.bary)] + hits.side
                 r = np.bincount(where, weights=hits.weight, minlength=t.n)
-                psi, stats_p = solve_importance(t, rho, r, check=rep.check)
-                resp_rb = float((r[:, None] * b).sum(axis=0).mean())
-                resp_epsi = float((emitted * psi).sum(axis=0).mean())
-            else:
-                r = None
-                psi = np.repeat(t.area_leaf[:, None], channels, axis=1)
-                stats_p = []
-                resp_rb = resp_epsi = float((psi * b).sum(axis=0).mean())
+            # start from the round before: a new leaf takes its parent's radiosity and
+            # importance density
+            guess_b = guess_psi = None
+            if b_node_prev is not None:
+                was = 2 * np.where(leaves < len(b_node_prev) // 2, leaves, h.parent[leaves])
+                prev_patch = np.repeat(was, 2) + np.tile([0, 1], len(leaves))
+                guess_b = b_node_prev[prev_patch]
+                guess_psi = psi_density_prev[prev_patch] * t.area_leaf[:, None]
+            b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, guess_b, guess_psi,
+                                                                      ROUND_TOLERANCE, rep.check)
             response = max(resp_rb, 1e-300)
             rho_node = t.from_roots(np.repeat(rho_c, 2, axis=0))
             b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
@@ -488,8 +503,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if b_node_prev is None:
                 est = bound
             else:
-                was = np.where(leaves < len(b_node_prev) // 2, leaves, h.parent[leaves])
-                prev = b_node_prev[np.repeat(2 * was, 2) + np.tile([0, 1], len(leaves))]
+                prev = guess_b
                 # weighted by how much the bake points see each patch (K^T n): the final
                 # gather takes the first bounce itself, so only sources seen from them matter
                 bake_patch = 2 * pos_of(bake_root, bake_bary) + bake_side
@@ -500,6 +514,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 point_change.append(_change_at_points(t, b, prev, direct, rho, bake_patch, bake_in_view))
                 est = CHANGE_TO_ERROR * change
             b_node_prev = b_node[:t.n_elem]
+            psi_density_prev = psi_node[:t.n_elem]
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
                              point_change=point_change[-1] if rnd > 0 else None,
@@ -560,6 +575,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         if links_full:
             report.stop_reason = "link budget reached" if not budget_hit else "element and link budgets reached"
             rep.warn("refine", f"link budget of {max_links} reached")
+        # the rounds' solves stopped at ROUND_TOLERANCE: polish the last one (its response pair
+        # is the report's, equal to 1e-6)
+        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, psi, TOLERANCE, rep.check)
+        report.iterations[-1].update(response_rb=resp_rb, response_epsi=resp_epsi,
+                                     residual=max([x[1] for x in stats_b + stats_p], default=0.0))
+        report.iterations[-1]["cg_iterations"] += [x[0] for x in stats_b] + [x[0] for x in stats_p]
         report.add_stage("refine")
 
         # final gather at the bake points

@@ -7,6 +7,8 @@ its normal, back); a *patch* is one side of one element, numbered 2*e + side.
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 # Barycentric centroids of the four children: an equal-weight 4-point rule,
@@ -48,19 +50,27 @@ def children_of(tri: np.ndarray) -> np.ndarray:
 
 def sample_triangles(tri: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """(N,3,3) -> (N, count, 3) uniform points, stratified over `count` strata when count is 4**k."""
-    n = len(tri)
-    u = rng.random((n, count, 2))
-    flip = u.sum(axis=2) > 1
-    u[flip] = 1 - u[flip]
-    b = np.concatenate([1 - u.sum(axis=2, keepdims=True), u], axis=2)
+    u = rng.random((len(tri), count, 2))
+    u = np.where((u[..., 0] + u[..., 1] > 1)[..., None], 1 - u, u)  # fold the square onto the triangle
+    sub = _strata(count)
+    if sub is not None:  # the sample of stratum s goes into the s-th sub-triangle
+        o = sub[:, 0]
+        u = o + u[..., :1] * (sub[:, 1] - o) + u[..., 1:] * (sub[:, 2] - o)
+    v0 = tri[:, None, 0]
+    return v0 + u[..., :1] * (tri[:, None, 1] - v0) + u[..., 1:] * (tri[:, None, 2] - v0)
+
+
+@lru_cache(maxsize=None)
+def _strata(count: int):
+    """(count, 3, 2) (u, v) corners of a `levels`-deep subdivision of the unit triangle, or None
+    when count is not a power of 4 above 1."""
     levels = int(round(np.log(count) / np.log(4))) if count > 1 else 0
-    if 4 ** levels == count and levels > 0:
-        # map the sample of stratum s into the s-th sub-triangle of a `levels`-deep subdivision
-        sub = np.eye(3)[None]
-        for _ in range(levels):
-            sub = children_of_bary(sub)
-        b = np.einsum("nsk,skc->nsc", b, sub)
-    return np.einsum("nsk,nkc->nsc", b, tri)
+    if levels == 0 or 4 ** levels != count:
+        return None
+    sub = np.eye(3)[None]
+    for _ in range(levels):
+        sub = children_of_bary(sub)
+    return sub[:, :, 1:]
 
 
 def children_of_bary(sub: np.ndarray) -> np.ndarray:

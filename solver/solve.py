@@ -23,6 +23,9 @@ from .hierarchy import Hierarchy
 from .linking import Links
 
 TOLERANCE = 1e-11
+# the refinement rounds before the last steer by changes of ~1e-3; their solves stop here and
+# start from the round before (the final one is polished to TOLERANCE from there)
+ROUND_TOLERANCE = 1e-8
 MAX_ITERATIONS = 20000
 
 
@@ -102,7 +105,7 @@ class Transport:
         return np.stack([self.apply(b[:, c]) for c in range(b.shape[1])], 1)
 
 
-def _cg(apply_m, diag, rhs, x0, check=None):
+def _cg(apply_m, diag, rhs, x0, check=None, tolerance=TOLERANCE):
     """Jacobi-preconditioned CG for one SPD system; returns (x, iterations, relative residual)."""
     x = x0.copy()
     r = rhs - apply_m(x)
@@ -117,7 +120,7 @@ def _cg(apply_m, diag, rhs, x0, check=None):
     # A / rho) would otherwise dominate the plain residual and leave the others inexact
     norm_pb = np.sqrt(max(rhs @ (rhs / diag), 1e-300))
     res = np.sqrt(max(rz, 0.0)) / norm_pb
-    while res > TOLERANCE and it < MAX_ITERATIONS:
+    while res > tolerance and it < MAX_ITERATIONS:
         q = apply_m(p)
         pq = p @ q
         if not pq > 0:  # lost positive definiteness (rho >= 1 would do it); stop, never diverge
@@ -136,7 +139,8 @@ def _cg(apply_m, diag, rhs, x0, check=None):
     return x, it, res
 
 
-def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=None, check=None):
+def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=None, check=None,
+                    tolerance=TOLERANCE):
     """B (n, C) from emitted radiosity E (n, C) and reflectance rho (n, C) on leaf patches."""
     out = emitted.copy()
     stats = []
@@ -151,14 +155,16 @@ def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=No
         fixed = np.where(unknown, 0.0, emitted[:, c])
         rhs = np.where(unknown, d * emitted[:, c] + t.apply(fixed), 0.0)
         x0 = np.where(unknown, guess[:, c] if guess is not None else emitted[:, c], 0.0)
-        x, it, res = _cg(apply_m, d, rhs, x0, check)
+        x, it, res = _cg(apply_m, d, rhs, x0, check, tolerance)
         out[:, c] = np.where(unknown, x, emitted[:, c])
         stats.append((it, res))
     return out, stats
 
 
-def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, check=None):
-    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel."""
+def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, guess=None, check=None,
+                     tolerance=TOLERANCE):
+    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel
+    (guess: an approximate Psi to start from)."""
     n, channels = rho.shape
     out = np.zeros((n, channels))
     stats = []
@@ -171,7 +177,8 @@ def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, check=
             return np.where(unknown, d * xu - t.apply(xu), 0.0)
 
         rhs = np.where(unknown, detector, 0.0)
-        w, it, res = _cg(apply_m, d, rhs, rhs / d, check)
+        w0 = rhs / d if guess is None else np.where(unknown, guess[:, c] / d, 0.0)
+        w, it, res = _cg(apply_m, d, rhs, w0, check, tolerance)
         w = np.where(unknown, w, 0.0)
         out[:, c] = np.where(unknown, d * w, detector + t.apply(w))
         stats.append((it, res))
