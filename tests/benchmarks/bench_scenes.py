@@ -407,9 +407,40 @@ def white_room() -> BenchScene:
                       notes="0.2 x 0.2 m emitter, radiance 100, 1 cm under the ceiling")
 
 
+def furnished() -> BenchScene:
+    """Issue 7's interior at a size Cycles can still make a reference for: two rooms of
+    bench_scale.py (4 x 3 x 2.5 m, a doorway in a 10 cm wall, a lamp 5 cm under each ceiling)
+    with three boxes standing on each floor; the camera in room A looks through the door."""
+    W, D, H, cell, t = 4.0, 3.0, 2.5, 0.25, 0.1
+    y0, y1, zd = 1.1, 2.0, 2.0
+    parts = box_faces((0, 0, 0), (2 * W, D, H), cell)
+    xa, xb = W - t / 2, W + t / 2
+    for x, sign in ((xa, -1), (xb, 1)):
+        for (ya, yb, za, zb) in ((0, y0, 0, H), (y1, D, 0, H), (y0, y1, zd, H)):
+            u, v = (0, yb - ya, 0), (0, 0, zb - za)
+            parts.append(rect_cells((x, ya, za), u, v, cell) if sign > 0 else rect_cells((x, ya, za), v, u, cell))
+    parts.append(rect_cells((xa, y0, 0), (0, 0, zd), (t, 0, 0), cell))
+    parts.append(rect_cells((xa, y1, 0), (t, 0, 0), (0, 0, zd), cell))
+    parts.append(rect_cells((xa, y0, zd), (0, y1 - y0, 0), (t, 0, 0), cell))
+    objects = [obj("rooms", parts, (0.7, 0.66, 0.6))]
+    boxes = []
+    for x0 in (0.0, W + t / 2):
+        for (bx, by, sx, sy, sz) in ((0.6, 0.4, 0.8, 0.5, 0.8), (2.4, 1.9, 0.9, 0.7, 0.5), (1.4, 2.1, 0.5, 0.5, 1.2)):
+            boxes += box_faces((x0 + bx, by, 0), (x0 + bx + sx, by + sy, sz), 0.1, inward=False, skip=("-z",))
+    objects.append(obj("boxes", boxes, (0.5, 0.4, 0.3)))
+    for k, x0 in enumerate((0.0, W + t / 2)):
+        q = np.array([(x0 + 1.6, 1.2, H - 0.05), (x0 + 2.4, 1.2, H - 0.05), (x0 + 2.4, 1.8, H - 0.05),
+                      (x0 + 1.6, 1.8, H - 0.05)])
+        objects.append(obj(f"light_{'ab'[k]}", (q[::-1].copy(), np.array([[0, 1, 2, 3]])), (0, 0, 0),
+                           (12.0, 12.0, 12.0)))
+    cam = make_camera((0.4, 0.4, 1.6), (W + 1.5, 1.5, 1.0), lens=24.0, resolution=(128, 96))
+    return BenchScene("furnished", "Two furnished rooms (issue 7's interior), camera in room A", objects, cam,
+                      excluded=("light_a", "light_b"), notes="scale: boxes on the floors, lamps 5 cm under the ceilings")
+
+
 # in the order of the run (the most telling first: a run stopped early keeps what is done)
 SCENES = {f.__name__: f for f in (cornell, two_rooms, furnace, squares_parallel, squares_perpendicular, courtyard,
-                                   white_room)}
+                                   white_room, furnished)}
 
 
 if __name__ == "__main__":

@@ -71,4 +71,4 @@ def test_scenes_convert_to_solver_input():
         assert len(pts.positions) == 4 * sum(len(o.faces) for o in bs.objects), name
         # each corner's normal agrees with its vertex's normal (planar faces), so the POINT average is well posed
         assert (np.einsum("ij,ij->i", pts.normals, nrm[corner_vertex]) > 0.99).all(), name
-        assert bench_scenes.triangle_count(bs) <= 3000, name
+        assert bench_scenes.triangle_count(bs) <= 8000, name  # the furnished interior (issue 7) is the largest

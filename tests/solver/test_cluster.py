@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import solver.cluster as cluster
+import solver.linking as linking
 from scenes import Builder, centroid_points
 from solver import Settings, bake
 from solver.cluster import build_clusters, enclosed_patches
@@ -56,11 +57,14 @@ def _member_patches(cl, e, s):
     return np.array([2 * e + s])
 
 
-@pytest.mark.parametrize("admissible", [0.5, 0.9])
-def test_first_links_cover_every_pair_once(admissible, monkeypatch):
+@pytest.mark.parametrize("admissible, partial", [(0.5, linking.PARTIAL_FORM_FACTOR), (0.9, linking.PARTIAL_FORM_FACTOR),
+                                                 (0.5, 0.0), (0.5, 1.0)])
+def test_first_links_cover_every_pair_once(admissible, partial, monkeypatch):
     """Each pair of patches that can exchange light (facing, not coplanar) is stood for by
-    exactly one link -- never twice (double light) and never missing (lost light)."""
+    exactly one link -- never twice (double light) and never missing (lost light) -- whether
+    partly visible cluster pairs are all split (0), all kept (1) or split above the bound."""
     monkeypatch.setattr(cluster, "ADMISSIBLE", admissible)
+    monkeypatch.setattr(linking, "PARTIAL_FORM_FACTOR", partial)
     b = Builder().box((0, 0, 0), (1, 1, 1), n=2)
     b.box((0.3, 0.3, 0), (0.6, 0.6, 0.4), n=1, inward=False)
     s = b.scene()
@@ -105,3 +109,23 @@ def test_clustered_and_unclustered_bakes_agree(monkeypatch):
     first_c = clustered.report["iterations"][0]["links"]
     first_p = plain.report["iterations"][0]["links"]
     assert first_c < 0.75 * first_p, (first_c, first_p)
+
+
+def test_partly_visible_first_links_below_the_bound_stay_coarse(monkeypatch):
+    """Partly visible cluster pairs whose form factor (from either end) is below
+    PARTIAL_FORM_FACTOR start as one link instead of being split down to triangles: fewer
+    first links, and the bake agrees with the all-split one within the sum of the two error
+    thresholds (2 x 5 %). Measured: see the print."""
+    s = furnished_box()
+    pts = centroid_points(s)
+    settings = Settings(use_importance=False, error_threshold=0.05)
+    kept = bake(s, pts, settings)
+    monkeypatch.setattr(linking, "PARTIAL_FORM_FACTOR", 0.0)
+    split = bake(s, pts, settings)
+    a, b = kept.combined, split.combined
+    rel = np.sqrt(((a - b) ** 2).sum() / (b ** 2).sum())
+    first_k = kept.report["link_budget"]["first_links"]
+    first_s = split.report["link_budget"]["first_links"]
+    print(f"first links {first_k} vs {first_s} all split; relative RMS {rel:.4f}")
+    assert rel < 0.10, rel
+    assert first_k < first_s, (first_k, first_s)
