@@ -116,7 +116,7 @@ class Solution:
             caster.close()
 
 
-def _dual_solve(t, rho, emitted, r, guess_b, guess_psi, tolerance, check):
+def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check):
     """Radiosity and (with detector values r) importance on one hierarchy, and the response
     pair <R, B>, <E, Psi>; without r, Psi is the leaf area (view-independent)."""
     b, stats_b = solve_radiosity(t, rho, emitted, guess=guess_b, check=check, tolerance=tolerance)
@@ -124,7 +124,7 @@ def _dual_solve(t, rho, emitted, r, guess_b, guess_psi, tolerance, check):
         psi = np.repeat(t.area_leaf[:, None], rho.shape[1], axis=1)
         resp = float((psi * b).sum(axis=0).mean())
         return b, psi, stats_b, [], resp, resp
-    psi, stats_p = solve_importance(t, rho, r, guess=guess_psi, check=check, tolerance=tolerance)
+    psi, stats_p = solve_importance(t, rho, r, check=check, tolerance=tolerance)
     return (b, psi, stats_b, stats_p, float((r[:, None] * b).sum(axis=0).mean()),
             float((emitted * psi).sum(axis=0).mean()))
 
@@ -482,16 +482,15 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 pos[leaves] = np.arange(len(leaves))
                 where = 2 * pos[h.locate(hits.triangle, hits.bary)] + hits.side
                 r = np.bincount(where, weights=hits.weight, minlength=t.n)
-            # start from the round before: a new leaf takes its parent's radiosity and
-            # importance density
-            guess_b = guess_psi = None
+            # radiosity starts from the round before (a new leaf from its parent's value);
+            # importance from R / d, which keeps it exactly 0 where no path from a camera leads
+            # (started from the round before, such patches came out at -1e-22)
+            guess_b = None
             if b_node_prev is not None:
                 was = 2 * np.where(leaves < len(b_node_prev) // 2, leaves, h.parent[leaves])
-                prev_patch = np.repeat(was, 2) + np.tile([0, 1], len(leaves))
-                guess_b = b_node_prev[prev_patch]
-                guess_psi = psi_density_prev[prev_patch] * t.area_leaf[:, None]
-            b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, guess_b, guess_psi,
-                                                                      ROUND_TOLERANCE, rep.check)
+                guess_b = b_node_prev[np.repeat(was, 2) + np.tile([0, 1], len(leaves))]
+            b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, guess_b, ROUND_TOLERANCE,
+                                                                      rep.check)
             response = max(resp_rb, 1e-300)
             rho_node = t.from_roots(np.repeat(rho_c, 2, axis=0))
             b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
@@ -514,7 +513,6 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 point_change.append(_change_at_points(t, b, prev, direct, rho, bake_patch, bake_in_view))
                 est = CHANGE_TO_ERROR * change
             b_node_prev = b_node[:t.n_elem]
-            psi_density_prev = psi_node[:t.n_elem]
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
                              point_change=point_change[-1] if rnd > 0 else None,
@@ -577,7 +575,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             rep.warn("refine", f"link budget of {max_links} reached")
         # the rounds' solves stopped at ROUND_TOLERANCE: polish the last one (its response pair
         # is the report's, equal to 1e-6)
-        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, psi, TOLERANCE, rep.check)
+        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check)
         report.iterations[-1].update(response_rb=resp_rb, response_epsi=resp_epsi,
                                      residual=max([x[1] for x in stats_b + stats_p], default=0.0))
         report.iterations[-1]["cg_iterations"] += [x[0] for x in stats_b] + [x[0] for x in stats_p]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cluster import VIS_RAYS as CLUSTER_RAYS
-from .cluster import Clusters, approximate, end_geometry, end_size, sample_ends
+from .cluster import Clusters, approximate, end_size, sample_ends
 from .formfactor import point_polygon
 from .hierarchy import QUAD_BARY, Hierarchy, sample_triangles
 
@@ -27,9 +27,6 @@ MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are no
 BYTES_PER_LINK = 400
 MEMORY_SHARE = 0.5  # of the memory available when the bake starts
 MIN_LINK_BUDGET = 100_000
-# first links: a partly visible cluster pair is linked as it is (refinement can open it later)
-# when neither end's form factor to the other exceeds this; above it, it is split at once
-PARTIAL_FORM_FACTOR = 0.002
 
 
 def available_memory() -> int:
@@ -159,9 +156,8 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
 def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None):
     """Links with a cluster end: the cluster formula, shadow rays between random members.
 
-    With `partial_out` (a list), partly visible pairs that could leak more than
-    PARTIAL_FORM_FACTOR are not linked: their indices into the input go to the list instead,
-    for the caller to split.
+    With `partial_out` (a list), partly visible pairs are not linked: their indices into the
+    input go to the list instead, for the caller to split (first links must not leak).
     """
     g0, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj)
     live = np.flatnonzero(~excluded)
@@ -184,16 +180,8 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     dG = G * rel + g0 * partial + blind + g0 * (vis == 0) / (CLUSTER_RAYS + 1)
     ok = np.ones(len(G), dtype=bool)
     if partial_out is not None:
-        # a partly visible link spreads what it carries over all members of each end, the hidden
-        # ones too: they receive at most its form factor from either end (relative to a member's
-        # whole view). Splitting every partly visible pair down to triangles made ~260 first links
-        # per triangle in furnished rooms; the bound 0.002 halves that and keeps the white room's
-        # slit over its lamp (0.005 and 0.02 made that room 15 and 30 % worse in view)
-        _, _, aa, _, _, _ = end_geometry(h, cl, i, si)
-        _, _, ab, _, _, _ = end_geometry(h, cl, j, sj)
-        leaky = partial & (g0 >= PARTIAL_FORM_FACTOR * np.minimum(aa, ab))
-        partial_out.append(live[leaky])
-        ok = ~leaky
+        partial_out.append(live[partial])
+        ok = ~partial
     return Links(i[ok], j[ok], si[ok].astype(np.int8), sj[ok].astype(np.int8), G[ok], dG[ok])
 
 

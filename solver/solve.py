@@ -23,8 +23,8 @@ from .hierarchy import Hierarchy
 from .linking import Links
 
 TOLERANCE = 1e-11
-# the refinement rounds before the last steer by changes of ~1e-3; their solves stop here and
-# start from the round before (the final one is polished to TOLERANCE from there)
+# the refinement rounds steer by changes of ~1e-3: their solves stop here (radiosity starting
+# from the round before), and the last round's are polished to TOLERANCE
 ROUND_TOLERANCE = 1e-8
 MAX_ITERATIONS = 20000
 
@@ -161,10 +161,8 @@ def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=No
     return out, stats
 
 
-def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, guess=None, check=None,
-                     tolerance=TOLERANCE):
-    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel
-    (guess: an approximate Psi to start from)."""
+def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, check=None, tolerance=TOLERANCE):
+    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel."""
     n, channels = rho.shape
     out = np.zeros((n, channels))
     stats = []
@@ -177,8 +175,7 @@ def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, guess=
             return np.where(unknown, d * xu - t.apply(xu), 0.0)
 
         rhs = np.where(unknown, detector, 0.0)
-        w0 = rhs / d if guess is None else np.where(unknown, guess[:, c] / d, 0.0)
-        w, it, res = _cg(apply_m, d, rhs, w0, check, tolerance)
+        w, it, res = _cg(apply_m, d, rhs, rhs / d, check, tolerance)
         w = np.where(unknown, w, 0.0)
         out[:, c] = np.where(unknown, d * w, detector + t.apply(w))
         stats.append((it, res))

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 import solver.cluster as cluster
-import solver.linking as linking
 from scenes import Builder, centroid_points
 from solver import Settings, bake
 from solver.cluster import build_clusters, enclosed_patches
@@ -57,14 +56,11 @@ def _member_patches(cl, e, s):
     return np.array([2 * e + s])
 
 
-@pytest.mark.parametrize("admissible, partial", [(0.5, linking.PARTIAL_FORM_FACTOR), (0.9, linking.PARTIAL_FORM_FACTOR),
-                                                 (0.5, 0.0), (0.5, 1.0)])
-def test_first_links_cover_every_pair_once(admissible, partial, monkeypatch):
+@pytest.mark.parametrize("admissible", [0.5, 0.9])
+def test_first_links_cover_every_pair_once(admissible, monkeypatch):
     """Each pair of patches that can exchange light (facing, not coplanar) is stood for by
-    exactly one link -- never twice (double light) and never missing (lost light) -- whether
-    partly visible cluster pairs are all split (0), all kept (1) or split above the bound."""
+    exactly one link -- never twice (double light) and never missing (lost light)."""
     monkeypatch.setattr(cluster, "ADMISSIBLE", admissible)
-    monkeypatch.setattr(linking, "PARTIAL_FORM_FACTOR", partial)
     b = Builder().box((0, 0, 0), (1, 1, 1), n=2)
     b.box((0.3, 0.3, 0), (0.6, 0.6, 0.4), n=1, inward=False)
     s = b.scene()
@@ -93,36 +89,19 @@ def test_first_links_cover_every_pair_once(admissible, partial, monkeypatch):
     caster.close()
 
 
-def _default_against(monkeypatch, module, name, value):
-    """The furnished box baked as it is and with module.name = value (eps 0.05, importance
-    off): (relative RMS between the two, first links of the default, first links with value)."""
-    s = furnished_box()
-    pts = centroid_points(s)
-    settings = Settings(use_importance=False, error_threshold=0.05)
-    default = bake(s, pts, settings)
-    monkeypatch.setattr(module, name, value)
-    other = bake(s, pts, settings)
-    a, b = default.combined, other.combined
-    rel = np.sqrt(((a - b) ** 2).sum() / (b ** 2).sum())
-    first = [r.report["link_budget"]["first_links"] for r in (default, other)]
-    print(f"{name} = {value}: first links {first[0]} by default, {first[1]} with it; relative RMS {rel:.4f}")
-    return rel, first[0], first[1]
-
-
 def test_clustered_and_unclustered_bakes_agree(monkeypatch):
     """The same room with clusters and with links between input triangles only
     (ADMISSIBLE = 0): values agree within the sum of their error thresholds (2 x 5 %)
     in relative RMS, and the clustered bake starts from fewer links."""
-    rel, first_c, first_p = _default_against(monkeypatch, cluster, "ADMISSIBLE", 0.0)
+    s = furnished_box()
+    pts = centroid_points(s)
+    settings = Settings(use_importance=False, error_threshold=0.05)
+    clustered = bake(s, pts, settings)
+    monkeypatch.setattr(cluster, "ADMISSIBLE", 0.0)
+    plain = bake(s, pts, settings)
+    a, b = clustered.combined, plain.combined
+    rel = np.sqrt(((a - b) ** 2).sum() / (b ** 2).sum())
     assert rel < 0.10, rel
+    first_c = clustered.report["iterations"][0]["links"]
+    first_p = plain.report["iterations"][0]["links"]
     assert first_c < 0.75 * first_p, (first_c, first_p)
-
-
-def test_partly_visible_first_links_below_the_bound_stay_coarse(monkeypatch):
-    """Partly visible cluster pairs whose form factor (from either end) is below
-    PARTIAL_FORM_FACTOR start as one link instead of being split down to triangles: fewer
-    first links, and the bake agrees with the all-split one within the sum of the two error
-    thresholds (2 x 5 %). Measured: 21850 vs 22185 first links, 0.09 % apart."""
-    rel, first_k, first_s = _default_against(monkeypatch, linking, "PARTIAL_FORM_FACTOR", 0.0)
-    assert rel < 0.10, rel
-    assert first_k < first_s, (first_k, first_s)

@@ -65,12 +65,11 @@ def test_blocker_hides_half_the_emitter():
 
 def test_error_falls_with_the_threshold():
     """A box (rho = 0.9) lit by a lamp under its ceiling: the baked values' error against a fine
-    bake (eps 0.003, 40k elements) falls as epsilon falls. Measured 2026-12-13: 0.116 % at 0.1,
-    0.076 % at 0.02, 0.066 % at 0.01, near the final gather's own noise floor (at rho = 0.7 all
-    thresholds from 0.4 down to 0.03 sit on it at ~0.05 %, so that box cannot show a fall; before
-    faint partly visible first links stayed coarse, solver/linking.py, the coarse bake was 0.152 %).
-    Bars: the two finer bakes at most 0.75 of the coarse one's error, and the finest not above the
-    middle one by more than 5 % (the floor's noise)."""
+    bake (eps 0.003, 40k elements) falls as epsilon falls. Measured 2026-12-13: 0.152 % at 0.1,
+    0.065 % at 0.02, 0.064 % at 0.01, which is the final gather's own noise floor (at rho = 0.7 all
+    thresholds from 0.4 down to 0.03 sit on it at ~0.05 %, so that box cannot show a fall). Bars:
+    the two finer bakes at most 0.6 of the coarse one's error, and the finest not above the middle
+    one by more than 5 % (the floor's noise)."""
     b = Builder().box((0, 0, 0), (1, 1, 1), n=3, rho=(0.9, 0.9, 0.9))
     b.grid((0.3, 0.3, 0.999), (0, 0.4, 0), (0.4, 0, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
     s = b.scene()
@@ -81,7 +80,7 @@ def test_error_falls_with_the_threshold():
         c = bake(s, pts, Settings(use_importance=False, error_threshold=eps)).combined
         errs.append(np.sqrt(np.mean((c - ref) ** 2)) / np.sqrt(np.mean(ref ** 2)))
     print("errors", errs)
-    assert max(errs[1], errs[2]) <= 0.75 * errs[0], errs
+    assert max(errs[1], errs[2]) <= 0.6 * errs[0], errs
     assert errs[2] <= 1.05 * errs[1], errs
 
 
