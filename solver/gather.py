@@ -65,6 +65,7 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
     to out; returns (point ids, root patch ids) of the input-triangle patches reached."""
     top = cl.top
     p_id = np.repeat(idx, len(top))
+    dark = b_cluster.max(axis=1) <= 0
     end = np.tile(top, len(idx))
     done_p, done_patch = [], []
     while len(p_id):
@@ -72,10 +73,9 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
         done_p.append(p_id[patch])
         done_patch.append(end[patch])
         p_id, c = p_id[~patch], -1 - end[~patch]
-        bc = b_cluster[c]
         p, n = points[p_id], normals[p_id]
         d = cl.centre[c] - p
-        r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        r = np.maximum(np.sqrt(np.einsum("nc,nc->n", d, d)), 1e-300)
         d /= r[:, None]
         beta = np.arcsin(np.minimum(cl.radius[c] / r, 1.0))
         cos_p = np.einsum("nc,nc->n", n, d)
@@ -83,7 +83,7 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
         theta_p = np.arccos(np.clip(cos_p, -1, 1))
         theta_c = np.arccos(np.clip(cos_c, -1, 1))
         # nothing of the cluster is in front of the point, or no member faces it
-        unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | (bc.max(axis=1) <= 0)
+        unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | dark[c]
         far = (cl.radius[c] < NEAR_CLUSTER * r) & (theta_p + beta < np.pi / 2) & \
             (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen
         fi = np.flatnonzero(far)
@@ -101,7 +101,8 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
                 / (np.pi * d2 * d2)
             ok = caster.visible(pr, x, nr, nx)
             e = total * (kern * ok).reshape(-1, CLUSTER_RAYS).mean(axis=1)
-            colour = bc[fi] / np.maximum(bc[fi].mean(axis=1, keepdims=True), 1e-300)
+            bc = b_cluster[cf]
+            colour = bc / np.maximum(bc.mean(axis=1, keepdims=True), 1e-300)
             np.add.at(out, p_id[fi], e[:, None] * colour)
         split = np.flatnonzero(~far & ~unseen)
         p_id = np.repeat(p_id[split], 2)
@@ -119,7 +120,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
     n_pts = len(points)
     channels = b_node.shape[1]
     out = np.zeros((n_pts, channels))
-    bright = b_node[:2 * len(h)].max(axis=1) > 0
+    bright = b_node[:2 * len(h)].max(axis=1) > 0  # per element patch
     # roots that emit or reflect anything on either side
     roots = np.flatnonzero(bright[0:2 * h.n_roots:2] | bright[1:2 * h.n_roots:2])
     size = h.size
@@ -141,14 +142,16 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
         while len(p_id):
             p, n = points[p_id], normals[p_id]
             rel = tri - p[:, None, :]
-            ahead = np.einsum("nkc,nc->nk", rel, n).max(axis=1) > 0
-            c = tri.mean(axis=1)
+            h_corner = np.einsum("nkc,nc->nk", rel, n)
+            ahead = (h_corner[:, 0] > 0) | (h_corner[:, 1] > 0) | (h_corner[:, 2] > 0)
+            c = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3.0
             side = (np.einsum("nc,nc->n", p - c, h.normal[e_id]) < 0).astype(np.int64)
-            b = b_node[2 * e_id + side]
             # a patch reached through a cluster stands for one side only
-            live = ahead & (b.max(axis=1) > 0) & ((want < 0) | (want == side))
-            p_id, e_id, tri, depth, b, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, b, p, n, c, side))
-            dist = np.linalg.norm(c - p, axis=1)
+            live = ahead & bright[2 * e_id + side] & ((want < 0) | (want == side))
+            p_id, e_id, tri, depth, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, p, n, c, side))
+            b = b_node[2 * e_id + side]
+            dc = c - p
+            dist = np.sqrt(np.einsum("nc,nc->n", dc, dc))
             real_kids = (depth == 0) & (h.child[e_id] >= 0)
             sz = np.where(depth == 0, size[e_id], size[e_id] / 2.0 ** depth)
             near = sz > NEAR * dist
