@@ -80,7 +80,8 @@ def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> 
     clear = height.min(axis=1) > 1e-9 * np.maximum(size, 1e-300)
     out = np.zeros(len(points))
     if clear.any():
-        out[clear] = _contour(r[clear], normals[clear])
+        ci = np.flatnonzero(clear)  # integer indices: a boolean mask over (N, K, 3) is ~30x slower
+        out[ci] = _contour(r[ci], normals[ci])
     rest = np.flatnonzero(~clear & (height.max(axis=1) > 0))
     if len(rest):
         out[rest] = _clipped(points[rest], normals[rest], poly[rest])

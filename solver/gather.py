@@ -147,7 +147,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             c = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3.0
             side = (np.einsum("nc,nc->n", p - c, h.normal[e_id]) < 0).astype(np.int64)
             # a patch reached through a cluster stands for one side only
-            live = ahead & bright[2 * e_id + side] & ((want < 0) | (want == side))
+            live = np.flatnonzero(ahead & bright[2 * e_id + side] & ((want < 0) | (want == side)))
             p_id, e_id, tri, depth, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, p, n, c, side))
             b = b_node[2 * e_id + side]
             dc = c - p
