@@ -116,7 +116,7 @@ class Solution:
             caster.close()
 
 
-def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check):
+def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check, guess_psi=None):
     """Radiosity and (with detector values r) importance on one hierarchy, and the response
     pair <R, B>, <E, Psi>; without r, Psi is the leaf area (view-independent)."""
     b, stats_b = solve_radiosity(t, rho, emitted, guess=guess_b, check=check, tolerance=tolerance)
@@ -124,7 +124,7 @@ def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check):
         psi = np.repeat(t.area_leaf[:, None], rho.shape[1], axis=1)
         resp = float((psi * b).sum(axis=0).mean())
         return b, psi, stats_b, [], resp, resp
-    psi, stats_p = solve_importance(t, rho, r, check=check, tolerance=tolerance)
+    psi, stats_p = solve_importance(t, rho, r, guess=guess_psi, check=check, tolerance=tolerance)
     return (b, psi, stats_b, stats_p, float((r[:, None] * b).sum(axis=0).mean()),
             float((emitted * psi).sum(axis=0).mean()))
 
@@ -575,7 +575,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             rep.warn("refine", f"link budget of {max_links} reached")
         # the rounds' solves stopped at ROUND_TOLERANCE: polish the last one (its response pair
         # is the report's, equal to 1e-6)
-        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check)
+        # (importance from its own loose solution on this hierarchy, not from the round before)
+        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check, psi)
         report.iterations[-1].update(response_rb=resp_rb, response_epsi=resp_epsi,
                                      residual=max([x[1] for x in stats_b + stats_p], default=0.0))
         report.iterations[-1]["cg_iterations"] += [x[0] for x in stats_b] + [x[0] for x in stats_p]

@@ -161,8 +161,10 @@ def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=No
     return out, stats
 
 
-def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, check=None, tolerance=TOLERANCE):
-    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel."""
+def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, guess=None, check=None,
+                     tolerance=TOLERANCE):
+    """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel
+    (guess: Psi solved on the same hierarchy to a looser tolerance)."""
     n, channels = rho.shape
     out = np.zeros((n, channels))
     stats = []
@@ -175,7 +177,8 @@ def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, check=
             return np.where(unknown, d * xu - t.apply(xu), 0.0)
 
         rhs = np.where(unknown, detector, 0.0)
-        w, it, res = _cg(apply_m, d, rhs, rhs / d, check, tolerance)
+        w0 = rhs / d if guess is None else np.where(unknown, guess[:, c] / d, 0.0)
+        w, it, res = _cg(apply_m, d, rhs, w0, check, tolerance)
         w = np.where(unknown, w, 0.0)
         out[:, c] = np.where(unknown, d * w, detector + t.apply(w))
         stats.append((it, res))
