@@ -10,7 +10,7 @@ from . import lights as lightmod
 from .detector import trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
-from .estimate import pick, point_error, relative_rms, remaining_error
+from .estimate import pick, point_error, relative_rms, solution_part
 from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
@@ -27,6 +27,8 @@ POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
 # Refinement converges roughly geometrically (factor r ~ 0.75 per round on the Cornell box), so
 # the error left after a round that changed the solution by d is about d r / (1 - r) = 3 d.
+# The stopping rule keeps this cautious 3; the reported estimate uses the measured
+# estimate.SOLUTION_PER_CHANGE instead.
 CHANGE_TO_ERROR = 3.0
 EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off an edge where its face ends
 FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
@@ -463,7 +465,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             return where[h.locate(root_ids, bary)]
 
         b_node_prev = None
-        point_change = []  # per round: the change it made at the bake points (solver.estimate)
+        point_change = []  # per round: the change it made at the bake points (reported)
         bake_in_view = None if in_view is None else in_view[2 * bake_root + bake_side]
         eps = None
         work_before = 0
@@ -500,7 +502,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             # a-posteriori estimate: how much the last refinement moved the importance-weighted
             # solution (new leaves compare with the parent they were split from)
             if b_node_prev is None:
-                est = bound
+                est, change = bound, None
             else:
                 prev = guess_b
                 # weighted by how much the bake points see each patch (K^T n): the final
@@ -588,7 +590,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct,
                            hits is not None, clusters,
                            lights, env, caster, rng, channels, rep, report,
-                           estimate={"solution": remaining_error(point_change), "in_view": in_view})
+                           estimate={"solution": solution_part(change) if change is not None else bound,
+                                     "in_view": in_view})
         report.add_stage("gather")
     finally:
         caster.close()

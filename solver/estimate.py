@@ -7,11 +7,11 @@ Two parts, added in quadrature:
 * noise: the gather's own Monte Carlo error (shadow-ray visibility, light samples),
   measured by gathering a random sample of the points a second time with independent
   random numbers: half the mean squared difference is one gather's variance;
-* solution: what the hierarchy still gets wrong, from the change each refinement round made
-  at the points (carried there by the transport: the gather re-does the first bounce from the
-  solved radiosity, so the points see the solution's error through one bounce): if rounds
-  shrink the error by a factor r, what is left after the last round is its change times
-  r / (1 - r), r taken from the last two rounds.
+* solution: what the hierarchy still gets wrong, in proportion to the change the last
+  refinement round made to the radiosity the bake points see (SOLUTION_PER_CHANGE). An
+  extrapolation from the last two rounds' changes (error left = change r / (1 - r)) was
+  within 2x of the measured error in 6 of 12 bakes: the ratio r of two rounds jumps, and
+  near r = 1 the formula blows up.
 
 What neither part sees (a systematic bias of the reconstruction itself) is not in it; the
 benchmarks (tests/benchmarks/run.py) set this estimate against the measured error.
@@ -21,7 +21,10 @@ from __future__ import annotations
 import numpy as np
 
 NOISE_POINTS = 128  # points gathered twice for the noise part
-MAX_RATIO = 0.9  # largest shrink factor per round the solution part assumes
+# measured error left after the last round per unit of its change: 1.8 put 11 of 12 bakes
+# within 2x (white room, two rooms, courtyard, Cornell at thresholds 0.2, 0.05, 0.02, in-view
+# error against their Cycles references, 2026-12-13); docs/benchmarks.md checks it on all scenes
+SOLUTION_PER_CHANGE = 1.8
 
 
 def pick(candidates: np.ndarray, rng) -> np.ndarray:
@@ -36,17 +39,9 @@ def relative_rms(diff: np.ndarray, value: np.ndarray) -> float:
     return float(np.sqrt((diff ** 2).sum() / den)) if den > 0 else 0.0
 
 
-def remaining_error(changes: list) -> float:
-    """The solution part from the per-round changes at the points: if rounds shrink the error
-    by a factor r each, the error left after the last is its change times r / (1 - r), with r
-    the ratio of the last two changes (capped: a round that changed more than the one before
-    counts as r = MAX_RATIO)."""
-    if not changes:
-        return 0.0
-    if len(changes) == 1:
-        return float(changes[-1])
-    r = min(changes[-1] / changes[-2], MAX_RATIO) if changes[-2] > 0 else MAX_RATIO
-    return float(changes[-1] * r / (1.0 - r))
+def solution_part(last_change: float) -> float:
+    """The error the hierarchy leaves, from the relative change the last round made."""
+    return SOLUTION_PER_CHANGE * float(last_change)
 
 
 def point_error(twice_a, twice_b, solution: float, points: int) -> dict:

@@ -3,15 +3,6 @@ import numpy as np
 
 from scenes import Builder, vertex_points
 from solver import Settings, bake
-from solver.estimate import remaining_error
-
-
-def test_remaining_error_extrapolates_the_last_rounds():
-    """Exact arithmetic: r = last change / the one before, left = change r / (1 - r), r <= 0.9."""
-    assert remaining_error([]) == 0.0
-    assert remaining_error([0.02]) == 0.02
-    assert np.isclose(remaining_error([0.04, 0.02]), 0.02)  # r = 1/2
-    assert np.isclose(remaining_error([0.01, 0.02]), 0.02 * 9)  # growing: r capped at 0.9
 
 
 def floor_under_lamp(blocker: bool):

@@ -37,12 +37,16 @@ def test_elements_concentrate_in_the_seen_room():
 
 
 def test_in_view_error_is_lower_with_importance_at_equal_elements():
-    """At a small element budget (800: ~650 elements) the camera's room bakes closer to a fine
+    """At a small element budget (800: ~580 elements) the camera's room bakes closer to a fine
     view-independent bake with importance on than off: mean relative RMS over three seeds
-    2.02 % vs 2.16 % (measured 2026-12-13; per seed 1.82/2.19/2.04 vs 2.15/2.25/2.10; 1.39 % vs
-    1.58 % before hidden cluster links kept an error in solver/linking.py, which changed the
-    reference as well). With larger budgets both reach the final gather's own ~1 %, so the gain
-    shows only where elements are scarce."""
+    1.15 % vs 1.59 % (measured 2026-12-18 on an AVX2 EPYC; per seed 0.96/1.44/1.06 vs
+    1.66/1.34/1.76; seeds 0-5: 1.26 % vs 1.46 %; on the machine of 2026-12-13 2.02 % vs 2.16 %).
+    The gain is small and seed to seed it can reverse: over the triangles camera rays hit (which
+    include some of the far room through the door) seeds 0-5 give 1.50 % on vs 1.35 % off. Both
+    bakes are ~1 % too dark there, from the lamps 2 cm under the ceilings (at 800 elements floor
+    and walls absorb 1-2 % less than a photon trace of the scene says, the reference bake 0.2 %
+    less; with the lamps at z = 0.8 both sit at ~0.5 % and equal). With larger budgets both
+    reach the final gather's own floor, so the gain shows only where elements are scarce."""
     s = two_rooms()
     pts = centroid_points(s)
     seen = pts.positions[:, 0] < 0.999
