@@ -15,7 +15,7 @@ import numpy as np
 from .cluster import VIS_RAYS as CLUSTER_RAYS
 from .cluster import Clusters, approximate, end_size, sample_ends
 from .formfactor import point_polygon
-from .hierarchy import QUAD_BARY, Hierarchy, sample_triangles
+from .hierarchy import QUAD_BARY, Hierarchy, children_of, sample_triangles
 
 PAIR_CHUNK = 1 << 15
 VIS_RAYS = 4
@@ -120,15 +120,35 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
         f_mean[fi] = f_c
         dg0[fi] = h.area[a[fi]] * f_c * ratio[fi] ** 2
     ni = np.flatnonzero(~far & live)
+
+    def kernel(sel, xs):
+        """(len(sel), m) form factors from points xs (len(sel), m, 3) of a to b; only points
+        on b's requested side receive from that side."""
+        m = xs.shape[1]
+        f = point_polygon(xs.reshape(-1, 3), np.repeat(side_na[sel], m, axis=0),
+                          np.repeat(tb[sel], m, axis=0)).reshape(-1, m)
+        return f * (np.einsum("nqc,nc->nq", xs - cb[sel, None], nb[sel]) * sb[sel, None] > 0)
+
     if len(ni):
-        f = point_polygon(xq[ni].reshape(-1, 3), np.repeat(side_na[ni], q, axis=0),
-                          np.repeat(tb[ni], q, axis=0)).reshape(-1, q)
-        # only points of a on b's requested side receive from that side
-        on_side = np.einsum("nqc,nc->nq", xq[ni] - cb[ni, None], nb[ni]) * sb[ni, None] > 0
-        f = f * on_side
-        f_mean[ni] = f.mean(axis=1)
+        # close pairs (bounding spheres nearer than a's size: walls meeting, a lamp under a
+        # ceiling) exchange most of their light where they nearly touch, which 4 interior points
+        # miss (a ceiling triangle beside a lamp 2 cm below it came out 5x too weak, the lamp's
+        # form factors summed to 0.95 and the room baked 1.5 % dark): 16 points over a's four
+        # children; their error is the 4-point rule's (against the 16, or against its centre
+        # where that says more: with less refinement a block's foot baked 5 % dark)
+        reach = np.linalg.norm(h.tri[a[ni]] - ca[ni, None], axis=2).max(axis=1) + \
+            np.linalg.norm(tb[ni] - cb[ni, None], axis=2).max(axis=1)
+        close = np.linalg.norm(cb[ni] - ca[ni], axis=1) - reach < h.size[a[ni]]
+        f4 = kernel(ni, xq[ni])
+        f_mean[ni] = f4.mean(axis=1)
         # quadrature error: the 4-point rule against its own centre point (the 1-point rule)
-        dg0[ni] = h.area[a[ni]] * np.abs(f_mean[ni] - f[:, 3])
+        dg0[ni] = h.area[a[ni]] * np.abs(f_mean[ni] - f4[:, 3])
+        nc = ni[close]
+        if len(nc):
+            x16 = np.einsum("qk,njkc->njqc", QUAD_BARY, children_of(h.tri[a[nc]])).reshape(len(nc), -1, 3)
+            f16 = kernel(nc, x16).mean(axis=1)
+            dg0[nc] = np.maximum(dg0[nc], h.area[a[nc]] * np.abs(f16 - f_mean[nc]))
+            f_mean[nc] = f16
     g0 = h.area[a] * f_mean
     vis = np.ones(n)
     test = np.flatnonzero(g0 > 0)

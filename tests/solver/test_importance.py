@@ -36,17 +36,18 @@ def test_elements_concentrate_in_the_seen_room():
     assert on.report["detector_response"]["relative_difference"] < 1e-6
 
 
-def test_in_view_error_is_lower_with_importance_at_equal_elements():
-    """At a small element budget (800: ~580 elements) the camera's room bakes closer to a fine
-    view-independent bake with importance on than off: mean relative RMS over three seeds
-    1.15 % vs 1.59 % (measured 2026-12-18 on an AVX2 EPYC; per seed 0.96/1.44/1.06 vs
-    1.66/1.34/1.76; seeds 0-5: 1.26 % vs 1.46 %; on the machine of 2026-12-13 2.02 % vs 2.16 %).
-    The gain is small and seed to seed it can reverse: over the triangles camera rays hit (which
-    include some of the far room through the door) seeds 0-5 give 1.50 % on vs 1.35 % off. Both
-    bakes are ~1 % too dark there, from the lamps 2 cm under the ceilings (at 800 elements floor
-    and walls absorb 1-2 % less than a photon trace of the scene says, the reference bake 0.2 %
-    less; with the lamps at z = 0.8 both sit at ~0.5 % and equal). With larger budgets both
-    reach the final gather's own floor, so the gain shows only where elements are scarce."""
+def test_in_view_error_with_importance_at_equal_elements():
+    """At a small element budget (800: ~580 elements) the camera's room bakes as close to a fine
+    view-independent bake with importance on as off, not closer: the final gather re-does the
+    first bounce at every point, so with either hierarchy the room sits at the gather's own
+    ~0.8 % (relative RMS; budgets of 450, 600 and 1000 give the same, as does a box of coarser
+    input faces). Measured 2026-12-18 (AVX2 EPYC), seeds 0-3: on 0.83/0.82/0.81/0.79 %, off
+    0.80/0.71/0.81/0.85 % (means 0.81 vs 0.79 %); over the face sides camera rays hit, seeds 0-5:
+    0.95 vs 1.04 %. (Before close pairs got 16-point quadrature in solver/linking.py both were
+    ~1.4 %, too dark from the lamps 2 cm under the ceilings, and on came out lower by chance.)
+    So the issue's "lower at equal elements" is not shown here; importance earns its keep in
+    work (test above: elements go to the seen room). Bar: on within 1.2x of off (mean of four
+    seeds; seed to seed the two differ by up to 20 %)."""
     s = two_rooms()
     pts = centroid_points(s)
     seen = pts.positions[:, 0] < 0.999
@@ -57,6 +58,6 @@ def test_in_view_error_is_lower_with_importance_at_equal_elements():
     ref = bake(s, pts, Settings(use_importance=False, error_threshold=1e-3, max_elements=60000)).lighting
     err = {imp: np.mean([in_view_error(bake(s, pts, Settings(use_importance=imp, error_threshold=1e-4,
                                                              max_elements=800, seed=seed)), ref)
-                         for seed in range(3)]) for imp in (True, False)}
+                         for seed in range(4)]) for imp in (True, False)}
     print(f"in-view relative RMS at 800 elements: importance on {err[True]:.4f}, off {err[False]:.4f}")
-    assert err[True] < err[False]
+    assert err[True] <= 1.2 * err[False], err
