@@ -14,7 +14,7 @@ from .estimate import pick, point_error, relative_rms, solution_part
 from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
-from .cluster import Clusters, build_clusters, enclosed_patches
+from .cluster import Clusters, build_clusters, patch_groups
 from .linking import initial_links, link_budget, link_errors, refine
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
@@ -442,7 +442,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         direct = element_direct(np.arange(len(h)))
         escape = element_escape(np.arange(len(h)))
         rep.status("link", f"clustering and linking {h.n_roots} input faces", 0.1)
-        clusters = build_clusters(h, enclosed_patches(h, caster, rng))
+        clusters = build_clusters(h, patch_groups(h, caster, rng))
         max_links = link_budget(settings.max_links)
         links, capped = initial_links(h, clusters, caster, rng, rep,
                                       lambda f: rep.progress("link", 0.1 + 0.2 * f), max_links)

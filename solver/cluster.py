@@ -30,8 +30,9 @@ from .hierarchy import Hierarchy
 ADMISSIBLE = 0.5  # (R_a + R_b) / distance below which a pair starts as one link (error-driven after)
 VIS_RAYS = 16  # per cluster link, stratified over the members (finds hidden members)
 FLAT_CONE = 1e-6  # radians: members this parallel count as one facing
-_MIN_COS = 0.05
-ENCLOSURE_RAYS = 8  # relative cosine errors are measured against at least this
+_MIN_COS = 0.05  # relative cosine errors are measured against at least this
+ENCLOSURE_RAYS = 8  # per patch, to find which patches see each other
+GROUPS = 16  # visibility components kept apart in the cluster tree (the rest share two groups)
 
 
 @dataclass
@@ -65,12 +66,18 @@ def _normal_bins(n: np.ndarray) -> np.ndarray:
     return ((ax * 2 + sign) * 2 + u) * 2 + v
 
 
-def enclosed_patches(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.ndarray:
-    """(2 n_roots,) bool: patches that see only back sides (inside closed solids).
+def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.ndarray:
+    """(2 n_roots,) int: the group of each patch; no cluster mixes two groups.
 
-    A cluster spreads received flux over its members per area, so it must not mix
-    the inside of a closed object with the room around it: light would leak in.
+    A cluster spreads received flux over its members per area, so it must not mix spaces
+    that cannot see each other (a room and the inside of a closed box in it): light and
+    importance would leak across. Patches are joined when a ray from one hits the other
+    (or both see the world): the components of that graph are the spaces. The GROUPS
+    largest by area get a group each; the rest share two, split by whether a patch sees
+    mostly back sides (inside closed solids), so a scene of many small closed objects
+    does not make many top clusters.
     """
+    from .hierarchy import sample_triangles
     from .lights import cosine_directions
 
     n = h.n_roots
@@ -80,17 +87,42 @@ def enclosed_patches(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> n
     # one cosine-distributed direction per stratum, from a random point of the patch
     uv = (np.stack([np.arange(rays), rng.random(rays)], 1)[None] + rng.random((len(patch), rays, 2))) \
         * np.array([1.0 / rays, 1.0])
-    dirs = cosine_directions(uv, nrm)
-    from .hierarchy import sample_triangles
-
+    dirs = cosine_directions(uv, nrm).reshape(-1, 3)
     start = sample_triangles(h.tri[tri], 1, rng)[:, 0]
-    o = np.repeat(start + nrm * caster.offset, rays, 0)
-    hit, _, _, _ = caster.first_hit(o, dirs.reshape(-1, 3))
-    back = (hit >= 0) & (np.einsum("nc,nc->n", dirs.reshape(-1, 3), h.normal[np.maximum(hit, 0)]) > 0)
-    return back.reshape(-1, rays).mean(axis=1) > 0.5
+    hit, _, _, _ = caster.first_hit(np.repeat(start + nrm * caster.offset, rays, 0), dirs)
+    back = (hit >= 0) & (np.einsum("nc,nc->n", dirs, h.normal[np.maximum(hit, 0)]) > 0)
+    world = 2 * n  # one node for the environment: what escapes sees it
+    seen = np.where(hit >= 0, 2 * hit + back, world)
+    label = _components(2 * n + 1, np.repeat(patch, rays), seen)[:-1]
+    roots, comp = np.unique(label, return_inverse=True)
+    area = np.bincount(comp, weights=h.area[tri])
+    rank = np.empty(len(roots), dtype=np.int64)
+    rank[np.argsort(-area, kind="stable")] = np.arange(len(roots))
+    enclosed = back.reshape(-1, rays).mean(axis=1) > 0.5
+    return np.where(rank[comp] < GROUPS, rank[comp], GROUPS + enclosed)
 
 
-def build_clusters(h: Hierarchy, enclosed: np.ndarray | None = None) -> Clusters:
+def _components(n: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(n,) the smallest node id of each node's connected component (edges u-v), by
+    hooking every edge's larger root onto the smaller and halving the paths, vectorised."""
+    label = np.arange(n)
+    while True:
+        lu, lv = label[u], label[v]
+        low = np.minimum(lu, lv)
+        new = label.copy()
+        np.minimum.at(new, lu, low)
+        np.minimum.at(new, lv, low)
+        while True:  # pointer jumping until every node points at a root
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
+        if np.array_equal(new, label):
+            return label
+        label = new
+
+
+def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
     """The cluster tree over the root patches of h (its input triangles, two sides each)."""
     n_roots = h.n_roots
     patch = np.arange(2 * n_roots)
@@ -100,8 +132,8 @@ def build_clusters(h: Hierarchy, enclosed: np.ndarray | None = None) -> Clusters
     parea = h.area[tri]
     pcentre = h.centroid[tri]
     bins = _normal_bins(pnormal)
-    if enclosed is not None:
-        bins = bins + 24 * enclosed
+    if groups is not None:
+        bins = bins + 24 * groups
     order = patch[np.lexsort((np.arange(len(patch)), bins))]
     edges = np.flatnonzero(np.diff(bins[order])) + 1
     starts = np.concatenate([[0], edges]).astype(np.int64)

@@ -6,7 +6,7 @@ import pytest
 import solver.cluster as cluster
 from scenes import Builder, centroid_points
 from solver import Settings, bake
-from solver.cluster import build_clusters, enclosed_patches
+from solver.cluster import build_clusters, patch_groups
 from solver.hierarchy import Hierarchy
 from solver.linking import initial_links
 from solver.visibility import RayCaster
@@ -30,7 +30,7 @@ def test_tree_bounds_hold():
     sphere holds its members' vertices and its children's members (exact, up to 1e-12)."""
     s = furnished_box()
     h, caster = _setup(s)
-    cl = build_clusters(h, enclosed_patches(h, caster, np.random.default_rng(0)))
+    cl = build_clusters(h, patch_groups(h, caster, np.random.default_rng(0)))
     n_patches = 2 * h.n_roots
     assert np.array_equal(np.sort(cl.order), np.arange(n_patches))  # each patch once in the order
     # children partition their parent's members
@@ -65,7 +65,7 @@ def test_first_links_cover_every_pair_once(admissible, monkeypatch):
     b.box((0.3, 0.3, 0), (0.6, 0.6, 0.4), n=1, inward=False)
     s = b.scene()
     h, caster = _setup(s)
-    cl = build_clusters(h, enclosed_patches(h, caster, np.random.default_rng(1)))
+    cl = build_clusters(h, patch_groups(h, caster, np.random.default_rng(1)))
     links, _ = initial_links(h, cl, caster, np.random.default_rng(2))
     n_p = 2 * h.n_roots
     count = np.zeros((n_p, n_p), dtype=int)
@@ -105,3 +105,32 @@ def test_clustered_and_unclustered_bakes_agree(monkeypatch):
     first_c = clustered.report["iterations"][0]["links"]
     first_p = plain.report["iterations"][0]["links"]
     assert first_c < 0.75 * first_p, (first_c, first_p)
+
+
+def test_spaces_that_cannot_see_each_other_get_their_own_groups():
+    """Two closed rooms side by side and a closed solid on the first one's floor: each room's
+    inside is one group, the solid's outside shares its room's group (but for its bottom, which
+    lies on the floor and sees through it), and the rooms differ (a cluster mixing them would
+    spread light through the walls between them)."""
+    b = Builder()
+    b.box((0, 0, 0), (1, 1, 1), n=2)
+    b.box((1.5, 0, 0), (2.5, 1, 1), n=2)
+    b.box((0.3, 0.3, 0), (0.6, 0.6, 0.4), n=1, inward=False)
+    s = b.scene()
+    h, caster = _setup(s)
+    groups = patch_groups(h, caster, np.random.default_rng(0))
+    caster.close()
+    room_a, room_b, solid = np.arange(0, 48), np.arange(48, 96), np.arange(96, 108)  # triangles
+    solid = solid[s.vertices[s.triangles[solid]][:, :, 2].max(axis=1) > 1e-9]  # not the bottom
+    front = lambda t: groups[2 * t]  # noqa: E731 - inward rooms and the outward solid face in
+    assert len(np.unique(front(room_a))) == 1 and len(np.unique(front(room_b))) == 1
+    assert front(room_a)[0] != front(room_b)[0]
+    assert np.all(front(solid) == front(room_a)[0])
+
+
+def test_components_of_a_graph():
+    """Connected components by hooking and pointer jumping: two chains and a lone node."""
+    u = np.array([0, 1, 2, 5, 6])
+    v = np.array([1, 2, 3, 6, 4])
+    label = cluster._components(8, u, v)
+    np.testing.assert_array_equal(label, [0, 0, 0, 0, 4, 4, 4, 7])
