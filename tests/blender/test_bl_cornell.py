@@ -101,10 +101,11 @@ def bake_and_compare(use_importance):
     return err
 
 
-# Measured 2026-12-18 03:10 UTC (7de9fc9, two AVX2 EPYC cores): importance off 0.52 % over all 1215
-# vertices in 38 s (47k elements; per object 0.3-2.4 %, biases within +-1.0 %); importance on 1.66 %
-# over the 734 camera-visible vertices in 38 s (53k elements). (2026-12-13 on a Xeon, f19cefe: 0.60 %
-# in 24 s and 1.45 % in 37 s.) Both bakes take about 80 s together.
+# Measured 2026-12-18 03:30 UTC (6291903, two AVX2 EPYC cores): importance off 0.54 % over all 1215
+# vertices in 34 s (42k elements); importance on 1.73 % over the 734
+# camera-visible vertices in 33 s (45k elements); 7de9fc9 before visibility groups: 0.52 % and 1.66 %
+# in 38 s each. (2026-12-13 on a Xeon, f19cefe: 0.60 %
+# in 24 s and 1.45 % in 37 s.) Both bakes take about 70 s together.
 
 
 def test_cornell_view_independent_agrees_with_cycles(fresh):
