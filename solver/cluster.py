@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .hierarchy import Hierarchy
+from .hierarchy import Hierarchy, sample_triangles
 
 ADMISSIBLE = 0.5  # (R_a + R_b) / distance below which a pair starts as one link (error-driven after)
 VIS_RAYS = 16  # per cluster link, stratified over the members (finds hidden members)
@@ -77,7 +77,6 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
     mostly back sides (inside closed solids), so a scene of many small closed objects
     does not make many top clusters.
     """
-    from .hierarchy import sample_triangles
     from .lights import cosine_directions
 
     n = h.n_roots
@@ -103,8 +102,9 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
 
 
 def _components(n: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(n,) the smallest node id of each node's connected component (edges u-v), by
-    hooking every edge's larger root onto the smaller and halving the paths, vectorised."""
+    """(n,) the smallest node id of each node's connected component (edges u-v): every edge
+    hooks the larger of its two roots onto the smaller, then pointer jumping flattens the
+    trees; repeated until nothing changes (vectorised)."""
     label = np.arange(n)
     while True:
         lu, lv = label[u], label[v]
@@ -306,7 +306,6 @@ def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count:
     """(N, count, 3) area-uniform points on link ends (on a random member patch of a cluster)
     and (N, count, 3) the side-facing normals there."""
     cum = cl.cum_area
-    from .hierarchy import sample_triangles
 
     is_c = e < 0
     c = np.where(is_c, -1 - e, 0)
