@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import corners
 from . import lights as lightmod
 from .detector import trace_detectors
 from .events import Reporter
@@ -660,16 +661,47 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     g = np.flatnonzero(gather)
     b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
 
-    def gathered(ids, gen, on_progress=None):
-        """(len(ids), C) irradiance at points ids: the hierarchy's light and the lights'."""
-        e = gather_irradiance(p[ids], nrm[ids], h, b_node, caster, gen, rep, on_progress, clusters)
+    def gathered(at, normals, gen, on_progress=None, touches=None):
+        """(len(at), C) irradiance at positions `at`: the hierarchy's light and the lights'."""
+        e = gather_irradiance(at, normals, h, b_node, caster, gen, rep, on_progress, clusters, touches)
         if lights or env.max() > 0:
-            e += lightmod.direct_irradiance(p[ids], nrm[ids], lights, env, caster, gen, POINT_LIGHT_SAMPLES,
+            e += lightmod.direct_irradiance(at, normals, lights, env, caster, gen, POINT_LIGHT_SAMPLES,
                                             rep)[:, :channels]
         return e
 
+    kept_to_all = np.flatnonzero(to_kept >= 0)
+
+    def face_values(tri_ids):
+        return rho_all[tri_ids][:, :channels], emit_all[tri_ids][:, :channels]
+
+    def gathered_at_edges(ids, gen, on_progress=None, count=False):
+        """gathered() at points ids, with points at concave edges solved with the faces they touch
+        (solver.corners); count: add them to the report."""
+        found = []
+        e = gathered(p[ids], nrm[ids], gen, on_progress, found)
+        touches = corners.Touch.join(found)
+        if len(touches.point) == 0:
+            return e
+
+        def partners(where, inside, element, side):
+            tri_ids = kept_to_all[h.root[element]]
+            n_q = h.normal[element] * (1.0 - 2.0 * side)[:, None]
+            span = np.linalg.norm(inside - where, axis=1, keepdims=True)
+            where = where + (inside - where) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
+            q = _nudge(where, tri_ids, np.ones(len(where), bool), v, tris_all, face_ends, caster) + n_q * caster.offset
+            q_found = []
+            q_e = gathered(q, n_q, gen, None, q_found)
+            if count:
+                report.edge_points["points"] += len(np.unique(touches.point))
+                report.edge_points["partners"] += len(q)
+            return (q_e, *face_values(tri_ids), q, n_q, corners.Touch.join(q_found))
+
+        rho_p, emit_p = (np.where((tri[ids] >= 0)[:, None], x, 0.0) for x in face_values(np.clip(tri[ids], 0, None)))
+        return corners.couple(e, rho_p, emit_p, p[ids], nrm[ids], touches, b_node, h, partners,
+                              corners.TOUCH * caster.diagonal)
+
     if len(g):
-        irr[g] = gathered(g, rng, lambda f: rep.progress("gather", 0.7 + 0.25 * f))
+        irr[g] = gathered_at_edges(g, rng, lambda f: rep.progress("gather", 0.7 + 0.25 * f), count=True)
     s = np.flatnonzero(~gather)
     if len(s):
         h_leaf = t.irradiance(b) + direct[t.leaves].reshape(-1, channels)
@@ -690,7 +722,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         if estimate.get("in_view") is not None:
             sel = sel[estimate["in_view"][2 * k[sel] + side_of[sel]]]
         twice = pick(sel, rng)
-        again = gathered(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
+        again = gathered_at_edges(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
         report.estimate = point_error(rho_p[twice] * lit[twice], rho_p[twice] * rgb(np.maximum(again, 0.0)) / np.pi,
                                       estimate["solution"], len(sel))
     return comb[inverse], lit[inverse]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cluster import Clusters
+from .corners import TOUCH, touching
 from .formfactor import point_polygon
 from .hierarchy import Hierarchy, children_of, sample_triangles
 
@@ -113,10 +114,12 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
 
 
 def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, reporter=None, on_progress=None,
-                      clusters: Clusters | None = None):
+                      clusters: Clusters | None = None, touches: list | None = None):
     """(P, C) irradiance at points (P,3) on the side of normals (P,3) from patch radiosity b_node
     (element patches 2N, then one row per cluster). With clusters, the traversal starts at the
-    top of the cluster tree, so far-away groups of triangles cost one formula and a few rays."""
+    top of the cluster tree, so far-away groups of triangles cost one formula and a few rays.
+    With a list `touches`, the sources that touch a point (a wall meeting its floor) are
+    appended to it as `Touch`es, for solver.corners."""
     n_pts = len(points)
     channels = b_node.shape[1]
     out = np.zeros((n_pts, channels))
@@ -185,6 +188,10 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             open_kids = open_real | (partial & real_kids)
             done = test & ~open_virtual & ~open_kids
             np.add.at(out, p_id[done], (f[done] * vis[done])[:, None] * b[done])
+            if touches is not None:
+                near_done = np.flatnonzero(done & near)
+                touches.append(touching(p_id[near_done], p[near_done], tri[near_done], e_id[near_done],
+                                        side[near_done], (f * vis)[near_done], TOUCH * caster.diagonal))
             # next frontier: real children, or geometric sub-triangles of a leaf
             rk = np.flatnonzero(open_kids)
             vk = np.flatnonzero(open_virtual & ~open_kids)

@@ -19,6 +19,8 @@ class RunReport:
         self.totals: dict = {}
         # input triangles cut along the outlines of geometry touching them (solver/contact.py)
         self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
+        # bake points at concave edges solved with a partner on each face they touch (solver/corners.py)
+        self.edge_points = {"points": 0, "partners": 0}
         self.link_budget = {"max_links": 0, "first_links": 0, "first_links_capped": False}
         self.estimate = None  # the final estimate at the bake points (solver.estimate)
 
@@ -69,6 +71,7 @@ class RunReport:
             "detector_response": {"R_B": rb, "E_Psi": ep,
                                   "relative_difference": abs(rb - ep) / max(abs(rb), 1e-300)},
             "contact_cuts": self.contact_cuts,
+            "edge_points": self.edge_points,
             "link_budget": self.link_budget,
             "estimate": self.estimate,
             "skipped": self.skipped,

@@ -1,0 +1,98 @@
+"""Points where faces meet at a concave edge (solver/corners.py).
+
+A point beside the edge where a wall meets the ceiling gathers half its light from the wall's
+radiosity *at the edge*; read from the wall's element instead, the Cornell box's room edges
+baked 11 % RMS off the Cycles reference (+7 % bright), 86 % of its in-view squared error.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from cornell_solver import cornell_scene
+from solver import Settings, bake
+from solver.corners import Touch, couple
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+REFERENCE = os.path.join(ROOT, "tests", "data", "cornell_combined_16k.npz")
+
+
+class _Flat:
+    """The two faces of a right angle, as couple() sees them: element 0 (face A, normal +z) and
+    element 1 (face B, normal +x), each one leaf."""
+
+    normal = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    root = np.array([0, 1])
+
+
+def test_two_faces_at_an_edge_solve_their_coupled_values():
+    """A point p on face A touches face B with visible form factor w (and the reverse for its
+    partner q): the coupled values satisfy B_p = pi e_A + rho_A (O_p + w B_q) and the same for q,
+    where O is the gathered light less the touching element's share. Exact to 1e-9 (60 Jacobi
+    sweeps at a contraction of rho w = 0.45)."""
+    rho_a, rho_b, e_a, e_b, w = 0.9, 0.5, 0.0, 0.1, 0.5
+    b_elem = np.array([[2.0], [0.0], [0.0], [2.0]])  # patches 2e + side: each face reads 2.0 from the other
+    o_p, o_q = 0.3, 0.7  # what each gathers from the rest of the scene
+    irr_p = np.array([[o_p + w * 2.0]])
+    touches = Touch(np.array([0]), np.array([1]), np.array([1]), np.array([w]), np.array([[0.0, 0.0, 1e-6]]),
+                    np.array([[0.0, 0.0, 0.5]]))
+
+    def partners(where, inside, element, side):
+        assert np.allclose(where, [[0.0, 0.0, 1e-6]])
+        back = Touch(np.array([0]), np.array([0]), np.array([0]), np.array([w]), np.array([[1e-6, 0.0, 1e-6]]),
+                     np.array([[0.5, 0.0, 0.0]]))
+        return (np.array([[o_q + w * 2.0]]), np.array([[rho_b]]), np.array([[e_b]]), np.array([[1e-6, 0.0, 1e-6]]),
+                np.array([[1.0, 0.0, 0.0]]), back)
+
+    irr = couple(irr_p, np.array([[rho_a]]), np.array([[e_a]]), np.array([[1e-6, 0.0, 0.0]]),
+                 np.array([[0.0, 0.0, 1.0]]), touches, b_elem, _Flat, partners, 1e-4)
+    # B_p = rho_a (o_p + w B_q), B_q = pi e_b + rho_b (o_q + w B_p)
+    m = np.array([[1.0, -rho_a * w], [-rho_b * w, 1.0]])
+    b_p, b_q = np.linalg.solve(m, [rho_a * o_p, np.pi * e_b + rho_b * o_q])
+    assert irr[0, 0] == pytest.approx(o_p + w * b_q, rel=1e-9)
+    assert b_p == pytest.approx(rho_a * irr[0, 0], rel=1e-9)
+
+
+def test_nothing_touches_nothing_changes():
+    irr = np.array([[1.0], [2.0]])
+    out = couple(irr, np.ones((2, 1)), np.zeros((2, 1)), np.zeros((2, 3)), np.zeros((2, 3)), Touch.join([]),
+                 np.zeros((4, 1)), _Flat, None, 1e-4)
+    assert out is irr
+
+
+def _per_reference_vertex(points, values, ref):
+    """Mean of the baked corners at each reference vertex (same position, normal within 25 degrees)."""
+    d = np.linalg.norm(ref["positions"][:, None, :] - points.positions[None, :, :], axis=2)
+    same = (d < 1e-4) & (ref["normals"] @ points.normals.T > 0.9)
+    count = same.sum(axis=1)
+    out = (same.astype(float) @ values) / np.maximum(count, 1)[:, None]
+    out[count == 0] = np.nan
+    return out
+
+
+@pytest.mark.skipif(not os.path.exists(REFERENCE), reason="Cornell reference not made yet")
+def test_cornell_room_edges_against_cycles():
+    """Vertices on the room's edges (shared by two of the room's objects) against the 16k-spp
+    Cycles reference (its noise ~0.2 %): relative RMS within 3 %. Measured at error threshold 0.2,
+    importance off: 1.3 % (the walls' other vertices 0.16 %), the same at 0.05; before the edges
+    were solved together, 11 % (+7 % bias). What is left is not the solution's (it does not move
+    with the threshold): the worst vertex is the room's corner by the floor, 4 % bright."""
+    scene, points, *_ = cornell_scene(with_camera=False)
+    res = bake(scene, points, Settings(use_importance=False, error_threshold=0.2))
+    ref = np.load(REFERENCE)
+    names = [str(n) for n in ref["object_names"]]
+    ours = _per_reference_vertex(points, res.combined, ref)
+    truth = ref["combined"]
+    pos = ref["positions"]
+    room = np.isin(ref["object_index"], [names.index(n) for n in ("floor", "ceiling", "back", "left", "right")])
+    obj = ref["object_index"]
+    shared = (np.linalg.norm(pos[:, None] - pos[None], axis=2) < 5e-3) & room[None] & (obj[:, None] != obj[None])
+    edge = shared.any(axis=1)  # the published walls are not quite square: no bounding-box test
+    ok = room & ~np.isnan(ours[:, 0])
+
+    def rel(m):
+        return float(np.linalg.norm(ours[m] - truth[m]) / np.linalg.norm(truth[m]))
+
+    assert rel(ok & edge) < 0.03, (rel(ok & edge), rel(ok & ~edge))
