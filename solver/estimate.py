@@ -21,10 +21,13 @@ from __future__ import annotations
 import numpy as np
 
 NOISE_POINTS = 128  # points gathered twice for the noise part
-# measured error left after the last round per unit of its change: 1.8 put 11 of 12 bakes
-# within 2x (white room, two rooms, courtyard, Cornell at thresholds 0.2, 0.05, 0.02, in-view
-# error against their Cycles references, 2026-12-13); docs/benchmarks.md checks it on all scenes
-SOLUTION_PER_CHANGE = 1.8
+# measured error left after the last round per unit of its change: 0.6 put 9 of 11 bakes with
+# importance within 2x of their in-view error against the Cycles references (Cornell, two rooms,
+# white room at thresholds 0.2 ... 0.005, courtyard; 2026-12-18, after points at concave edges
+# were solved with the faces they touch, which took the in-view errors to 0.6-1 %, where
+# the change no longer shrinks them; 1.8 had fitted the errors before that). docs/benchmarks.md
+# checks it on all scenes
+SOLUTION_PER_CHANGE = 0.6
 
 
 def pick(candidates: np.ndarray, rng) -> np.ndarray:
