@@ -26,7 +26,7 @@ import numpy as np
 from .hierarchy import barycentric
 
 CONTACT_GAP = 0.01  # an edge lies on a triangle within this share of the scene diagonal ...
-CONTACT_SIZE = 0.2  # ... and of the triangle's size
+CONTACT_SIZE = 0.5  # ... and of the triangle's size (0.2 missed a lamp 5 cm under 25 cm ceiling cells: +3 %)
 FOLD_COS = 0.999  # an edge between faces turning more than this bounds a flat piece
 MIN_CUT = 1e-3  # of the triangle's size: no piece thinner than this is cut off
 COINCIDENT = 1e-5  # of the diagonal (and 1e-3 of the piece's size): two faces this close are one

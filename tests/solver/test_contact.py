@@ -152,3 +152,26 @@ def test_coincident_faces_are_one_surface():
     p = np.array([[0.75, 0.6, 0.0]])
     on = cut.settle(cut.locate(np.array([0]) if barycentric(pv[[0]], p).min() > 0 else np.array([1]), p), p)
     assert not first[on[0]] and cut.cover[on[0]] < 0
+
+
+def test_a_lamp_a_fifth_of_a_cell_under_the_ceiling_cuts_it():
+    """issue 7's interior: a lamp quad 5 cm under a ceiling of 25 cm cells (triangles of size
+    sqrt(area) = 17.7 cm; the cut used to need the gap under 0.2 of that). Uncut, the ceiling elements across the lamp's outline let the light
+    trapped between the lamp's top and the ceiling out into the room: the furnished bench scene baked
+    +3 % bright everywhere (3.6 % in view against Cycles; 0.3 % cut)."""
+    cells = np.linspace(0.0, 2.0, 9)
+    quads = [[(x1, y0, 2.5), (x0, y0, 2.5), (x0, y1, 2.5), (x1, y1, 2.5)]  # ceiling, normal down
+             for x0, x1 in zip(cells[:-1], cells[1:]) for y0, y1 in zip(cells[:-1], cells[1:])]
+    lo, hi = (0.6, 0.7), (1.4, 1.3)
+    quads.append([(lo[0], lo[1], 2.45), (lo[0], hi[1], 2.45), (hi[0], hi[1], 2.45), (hi[0], lo[1], 2.45)])
+    quads.append([(0, 0, 0), (8, 0, 0), (8, 3, 0), (0, 3, 0)])  # the floor of an 8 x 3 m room: the gap is 0.6 %
+    # of the scene's diagonal
+    v = np.array(quads, float).reshape(-1, 3)
+    t = np.concatenate([np.arange(0, len(v), 4)[:, None] + [0, 1, 2], np.arange(0, len(v), 4)[:, None] + [0, 2, 3]])
+    tv = v[t]
+    ceiling = (tv[:, :, 2] == 2.5).all(axis=1)
+    inside = lambda p: (p[..., 0] > lo[0]) & (p[..., 0] < hi[0]) & (p[..., 1] > lo[1]) & (p[..., 1] < hi[1])
+    straddles = ceiling & inside(tv).any(axis=1) & ~inside(tv).all(axis=1)
+    assert straddles.sum() >= 8
+    cut = split_contacts(v, t, np.ones(len(t), bool))
+    assert cut is not None and cut.cut[straddles].all()
