@@ -276,10 +276,10 @@ def test_cli_texture_flags_write_files(fresh, mod, tmp_path, capsys):
 SLOW = pytest.mark.skipif(
     not os.environ.get("RADIOSITY_SLOW_TESTS"),
     reason="slow (seven 256^2 lightmaps: ~70k gathered points plus the solve, ~6 min on two cores); run "
-           "`make test-lightmaps`. Measured 2026-12-18 02:20 UTC (after close pairs got 16-point quadrature) "
-           "at error 0.05: 2.44 % noise-corrected relative RMS (raw 9.72 %, the 2 x 128-spp reference's own "
-           "noise 9.40 %; floor 4.59 %, the other objects 1.2-2.8 %; 2026-12-13: 2.65 %) against the 2 % bar: "
-           "not met")
+           "`make test-lightmaps`. Measured 2026-12-18 05:50 UTC (after concave edges were solved together) "
+           "at error 0.05: 2.59 % noise-corrected relative RMS (raw 9.65 %, the 2 x 128-spp reference's own "
+           "noise 9.29 %; floor 4.78 %, the other objects 1.3-3.0 %; 02:20 UTC: 2.44 %, 2026-12-13: 2.65 %) "
+           "against the 2 % bar: not met")
 
 
 @SLOW
