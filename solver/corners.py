@@ -12,7 +12,7 @@ points on either side of an edge form a small linear system
 
 O_x being what x gathers from everything but the sources that touch it and w_t the visible
 form factor of each touching source t, y(t) the point on that source's face at the edge.
-Each gathered point that touches a face gets a partner point there, gathered like it; a
+Each gathered point gets a partner point on every element it touches, gathered like it; a
 partner's touches go back to its point or to the point's other partners (a room corner's three
 faces), or else keep the element's value. Jacobi iterations solve the system: each hop passes on
 at most rho times the touching share of the hemisphere (1/2 at a right angle).
@@ -77,11 +77,10 @@ def couple(irr, rho, emit, points, normals, touches: Touch, b_node, h, gather_pa
     # just inside that piece: beside a block's corner the floor is lit on one side of the corner
     # and in the block's shadow on the other
     key = np.stack([touches.point, touches.element], axis=1)
-    _, first, group = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    group = group.reshape(-1)
-    best = np.full(len(first), -1)
-    order = np.lexsort((touches.weight, group))
-    best[group[order]] = order  # the last write per group is its largest weight
+    group = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
+    order = np.lexsort((touches.weight, group))  # by group, then weight
+    last = np.append(group[order][1:] != group[order][:-1], True)
+    best = order[last]  # each group's largest weight, groups in order
     owner = touches.point[best]
     q_irr, q_rho, q_emit, q_pos, q_nrm, q_touch = gather_partners(touches.where[best], touches.inside[best],
                                                                   touches.element[best], touches.side[best])
