@@ -692,10 +692,11 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
             q_found = []
             q_e = gathered(q, n_q, gen, None, q_found)
             if count:
-                report.edge_points["points"] += len(np.unique(touches.point))
                 report.edge_points["partners"] += len(q)
             return (q_e, *face_values(tri_ids), q, n_q, corners.Touch.join(q_found))
 
+        if count:
+            report.edge_points["points"] += len(np.unique(touches.point))
         rho_p, emit_p = (np.where((tri[ids] >= 0)[:, None], x, 0.0) for x in face_values(np.clip(tri[ids], 0, None)))
         return corners.couple(e, rho_p, emit_p, p[ids], nrm[ids], touches, b_node, h, partners,
                               corners.TOUCH * caster.diagonal)

@@ -84,10 +84,10 @@ def couple(irr, rho, emit, points, normals, touches: Touch, b_node, h, gather_pa
     owner = touches.point[best]
     q_irr, q_rho, q_emit, q_pos, q_nrm, q_touch = gather_partners(touches.where[best], touches.inside[best],
                                                                   touches.element[best], touches.side[best])
-    # every node's records: (node, source element, side, weight, target node)
-    node = [touches.point]
-    target = [n_pts + group]
-    keep = [np.arange(len(group))]
+    # every coupled record: (node, source element, side, weight, target node); a point's go to
+    # its partners
+    node, target = [touches.point], [n_pts + group]
+    elem, side, weight = [touches.element], [touches.side], [touches.weight]
     # a partner's touches go to its owner or the owner's other partners, on the touched plane
     members = np.argsort(owner, kind="stable")  # partners sorted by owner
     start = np.searchsorted(owner[members], np.arange(n_pts + 1))
@@ -106,15 +106,12 @@ def couple(irr, rho, emit, points, normals, touches: Touch, b_node, h, gather_pa
                     < PLANE_GAP * tol) & (np.einsum("rc,rmc->rm", r_normal, nrm_all[cand]) > PLANE_COS)
         on_plane &= valid & (cand != (n_pts + q_touch.point)[:, None])
         hit = on_plane.any(axis=1)
-        pick = cand[np.arange(len(cand)), np.argmax(on_plane, axis=1)]
         node.append(n_pts + q_touch.point[hit])
-        target.append(pick[hit])
-        keep.append(np.flatnonzero(hit))
-    node = np.concatenate(node)
-    target = np.concatenate(target)
-    elem = np.concatenate([touches.element[keep[0]]] + ([q_touch.element[keep[1]]] if len(keep) > 1 else []))
-    side = np.concatenate([touches.side[keep[0]]] + ([q_touch.side[keep[1]]] if len(keep) > 1 else []))
-    weight = np.concatenate([touches.weight[keep[0]]] + ([q_touch.weight[keep[1]]] if len(keep) > 1 else []))
+        target.append(cand[np.arange(len(cand)), np.argmax(on_plane, axis=1)][hit])
+        elem.append(q_touch.element[hit])
+        side.append(q_touch.side[hit])
+        weight.append(q_touch.weight[hit])
+    node, target, elem, side, weight = (np.concatenate(x) for x in (node, target, elem, side, weight))
     # what each node gathers from everything but its coupled touches
     e_all = np.concatenate([irr, q_irr])
     rho_all = np.concatenate([rho, q_rho])
