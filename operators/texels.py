@@ -77,6 +77,54 @@ def fill_margin(rgb: np.ndarray, filled: np.ndarray, margin: int):
     return rgb, filled
 
 
+def box_filter(values, tri, bary, pixel, size, grad, uv_tris=None, neighbours=None, samples=3, chunk=1 << 16,
+               check=None):
+    """((N, 3) texel values, number of edge texels): each texel's footprint averaged over
+    samples^2 points, or EDGE_SAMPLES^2 by an edge. values(tri (M,), bary (M, 3)) -> (M, 3);
+    tri, bary, pixel (N,) the covered texels (rasterize); size (W, H); the rest as footprint()."""
+    w, h = size
+    rgb = np.zeros((len(tri), 3))
+    spread = np.zeros(len(tri), dtype=bool)
+
+    def average(ids, offs):
+        ft, fb = footprint(tri[ids], bary[ids], grad, offs, uv_tris, neighbours)
+        v = np.asarray(values(ft.ravel(), fb.reshape(-1, 3)), dtype=np.float64).reshape(len(ids), len(offs), 3)
+        grey = v.mean(axis=2)
+        return v.mean(axis=1), np.ptp(grey, axis=1) > EDGE_SPREAD * np.maximum(grey.mean(axis=1), 1e-30)
+
+    for a in range(0, len(tri), chunk):
+        ids = np.arange(a, min(len(tri), a + chunk))
+        rgb[ids], spread[ids] = average(ids, offsets(samples))
+        if check is not None:
+            check()
+    grey = np.zeros(w * h)
+    grey[pixel] = rgb.mean(axis=1)
+    covered = np.zeros(w * h, dtype=bool)
+    covered[pixel] = True
+    edge = np.flatnonzero(spread | (contrast(grey.reshape(h, w), covered.reshape(h, w)).reshape(-1)[pixel] > EDGE_SPREAD))
+    for a in range(0, len(edge), chunk):
+        ids = edge[a:a + chunk]
+        rgb[ids] = average(ids, offsets(max(EDGE_SAMPLES, samples)))[0]
+        if check is not None:
+            check()
+    return rgb, len(edge)
+
+
+def contrast(grey: np.ndarray, covered: np.ndarray) -> np.ndarray:
+    """(H, W): (max - min) / max of the covered texels among each texel and its 8 neighbours
+    (0 where they are all black), grey and covered (H, W)."""
+    h, w = grey.shape
+    hi = np.pad(np.where(covered, grey, -np.inf), 1, constant_values=-np.inf)
+    lo = np.pad(np.where(covered, grey, np.inf), 1, constant_values=np.inf)
+    top = np.full((h, w), -np.inf)
+    bottom = np.full((h, w), np.inf)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            top = np.maximum(top, hi[1 + dy:1 + dy + h, 1 + dx:1 + dx + w])
+            bottom = np.minimum(bottom, lo[1 + dy:1 + dy + h, 1 + dx:1 + dx + w])
+    return np.where(top > 0, (top - bottom) / np.where(top > 0, top, 1.0), 0.0)
+
+
 def bary_gradients(uv_tris: np.ndarray, width: int, height: int) -> np.ndarray:
     """(T, 2, 3): d(barycentric)/d(texel x) and d/d(texel y) of each UV triangle (0 if degenerate)."""
     pts = uv_tris * np.array([width, height], dtype=np.float64)
@@ -86,6 +134,18 @@ def bary_gradients(uv_tris: np.ndarray, width: int, height: int) -> np.ndarray:
     d1 = np.stack([e2[:, 1], -e2[:, 0]], axis=1) * inv[:, None]  # (dl1/dx, dl1/dy)
     d2 = np.stack([-e1[:, 1], e1[:, 0]], axis=1) * inv[:, None]
     return np.stack([-(d1 + d2), d1, d2], axis=2)
+
+# Width of the box a texel averages, in texels: half a texel, as in Cycles' image bake, whose
+# per-texel barycentric derivatives (Blender's bake_differentials) are half the true ones. With
+# the whole texel, the texels a block's outline crosses on the Cornell floor came out 26 % RMS
+# brighter than Cycles', 86 % of the floor lightmap's error.
+FOOTPRINT = 0.5
+# Texels by an edge (a block's outline, a shadow edge, the lamp's rim: their samples, or they and
+# a neighbour, differ by more than EDGE_SPREAD of the brighter) are averaged over EDGE_SAMPLES^2
+# samples instead: nine resolve the share of a texel on either side only to ninths, and miss a
+# sliver of a few per cent altogether (Cycles averages hundreds of samples a texel).
+EDGE_SPREAD = 0.25
+EDGE_SAMPLES = 8
 
 
 def mirror(u: np.ndarray, top: np.ndarray) -> np.ndarray:
@@ -98,8 +158,8 @@ def mirror(u: np.ndarray, top: np.ndarray) -> np.ndarray:
 
 
 def offsets(samples: int) -> np.ndarray:
-    """(samples^2, 2) stratified sample offsets inside a texel, in texels from its centre."""
-    g = (np.arange(samples) + 0.5) / samples - 0.5
+    """(samples^2, 2) stratified sample offsets inside a texel's footprint, in texels from its centre."""
+    g = ((np.arange(samples) + 0.5) / samples - 0.5) * FOOTPRINT
     x, y = np.meshgrid(g, g, indexing="xy")
     return np.stack([x.ravel(), y.ravel()], axis=1)
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import texels
 
-SAMPLES = 3  # per axis: 9 samples a texel
+SAMPLES = 3  # per axis: 9 samples a texel (texels.box_filter)
 CHUNK = 1 << 16  # texels per lookup batch (bounds memory)
 UV_NAME = "RadiosityUV"
 ATLAS_SUFFIX = "atlas"
@@ -105,19 +105,19 @@ class TexturePlan:
         t1 = time.perf_counter()
         rho = np.clip(np.nan_to_num(np.asarray(sol.scene.reflectance, float).reshape(-1, 3)), 0.0, 0.999)
         emit = np.maximum(np.nan_to_num(np.asarray(sol.scene.emission, float).reshape(-1, 3), posinf=0.0), 0.0)
-        offs = texels.offsets(self.samples)
-        texel_count = 0
+        texel_count = edge_texels = 0
         for im in self.images:
             w, h = im.size
             rgb = np.zeros((w * h, 3))
             filled = np.zeros(w * h, dtype=bool)
-            for a in range(0, len(im.tri), CHUNK):
-                sl = slice(a, a + CHUNK)
-                ft, fb = texels.footprint(im.tri[sl], im.bary[sl], im.grad, offs, im.uv_tris, im.neighbours)
-                rgb[im.pixel[sl]] = self._values(interp, im.start + ft.ravel(), fb.reshape(-1, 3), rho, emit) \
-                    .reshape(len(ft), len(offs), 3).mean(axis=1)
-                rep.check()
+
+            def values(tri, bary, start=im.start):
+                return self._values(interp, start + tri, bary, rho, emit)
+
+            rgb[im.pixel], edge = texels.box_filter(values, im.tri, im.bary, im.pixel, im.size, im.grad, im.uv_tris,
+                                                    im.neighbours, self.samples, CHUNK, rep.check)
             filled[im.pixel] = True
+            edge_texels += edge
             if self.margin > 0 and len(im.ring_pixel):
                 rgb[im.ring_pixel] = self._values(interp, im.start + im.ring_tri, im.ring_bary, rho, emit)
                 filled[im.ring_pixel] = True
@@ -127,7 +127,8 @@ class TexturePlan:
             rgba[..., 3] = filled
             im.rgba = rgba
             texel_count += len(im.pixel)
-        self.stats = dict(interp.stats, texels=int(texel_count), samples_per_texel=len(offs),
+        self.stats = dict(interp.stats, texels=int(texel_count), samples_per_texel=self.samples ** 2,
+                          edge_texels=edge_texels, samples_per_edge_texel=max(texels.EDGE_SAMPLES, self.samples) ** 2,
                           refine_seconds=round(t1 - t0, 3), sample_seconds=round(time.perf_counter() - t1, 3))
 
     def _values(self, interp, tri, bary, rho, emit):

@@ -174,3 +174,32 @@ def test_shadow_share_is_exact_and_drives_refinement_to_the_shadow_edge():
     assert interp.stats["max_level"] >= 8  # down to about half a texel at the penumbra's edges
     # only along the shadow's edges: far fewer leaves than a uniform mesh at that depth
     assert interp.stats["leaves"] < 0.05 * 2 * 4 ** interp.stats["max_level"]
+
+
+def test_texels_by_an_edge_average_their_share_of_the_footprint():
+    """A sharp edge (1 above a slanted line, 0 below) through a 32^2 texture: every texel holds the
+    share of its footprint (the central half texel, as in Cycles) above the line, measured on
+    64 x 64 points. Tolerance 0.03 (measured 0.007 with the texels by the edge on 8 x 8 samples;
+    nine samples alone give 0.06). Slivers of 1-15 % of a footprint must not read 0 (nine
+    samples miss them: the outer ones sit a twelfth of a texel inside the footprint)."""
+    size = 32
+    corners, uv, _, f = square(size, n=1)
+    tri, bary, pix = texel_centres(uv, f, size)
+
+    def values(t, b):
+        p = np.einsum("nk,nkc->nc", b, corners[t])
+        return np.repeat((p[:, 1] > 0.3 + 0.37 * p[:, 0]).astype(float)[:, None], 3, axis=1)
+
+    rgb, n_edge = texels.box_filter(values, tri, bary, pix, (size, size), texels.bary_gradients(uv, size, size),
+                                    uv, texels.uv_neighbours(uv, f), samples=3)
+    y, x = np.divmod(pix, size)
+    g = ((np.arange(64) + 0.5) / 64 - 0.5) * texels.FOOTPRINT
+    px = (x[:, None, None] + 0.5 + g[None, None, :]) / size
+    py = (y[:, None, None] + 0.5 + g[None, :, None]) / size
+    exact = (py > 0.3 + 0.37 * px).mean(axis=(1, 2))
+    err = np.abs(rgb[:, 0] - exact)
+    sliver = (exact > 0.01) & (exact < 0.15)
+    print(f"edge texels {n_edge}, max error {err.max():.3f}, slivers {sliver.sum()}, smallest {rgb[sliver, 0].min():.3f}")
+    assert err.max() < 0.03
+    assert sliver.any() and (rgb[sliver, 0] > 0).all()
+    assert n_edge < 4 * size  # only texels by the line are resampled
