@@ -39,6 +39,7 @@ ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
 CLOSURE_ITERATIONS = 60
+CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 CLOSURE_TOLERANCE = 1e-7
 
 
@@ -605,6 +606,34 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     return BakeResult(combined, lighting, report.as_dict(), h, solution)
 
 
+def _first_shot(h, kept_to_all, rho_all, emit_all, lights, env, caster, rng, channels, rep):
+    """first_shot for gather_irradiance, or None when nothing emits: rho x the irradiance from
+    emitting faces, lights and world at the corners of element patches (2 element + side),
+    gathered when first asked for (only leaves the final gather splits near a point are)."""
+    emit_root = np.pi * emit_all[kept_to_all[h.root]][:, :channels]
+    if emit_root.max(initial=0.0) <= 0 and not lights and env.max() <= 0:
+        return None
+    emit_node = np.repeat(emit_root, 2, axis=0)
+    cache = np.full((2 * len(h), 3, channels), np.nan)
+    gen = np.random.default_rng(rng.integers(2 ** 63))
+
+    def first_shot(patch):
+        need = np.unique(patch[np.isnan(cache[patch, 0, 0])])
+        if len(need):
+            e, side = need // 2, need % 2
+            n_s = np.repeat(h.normal[e] * (1.0 - 2.0 * side)[:, None], 3, axis=0)
+            corners = h.tri[e] + (h.tri[e].mean(axis=1, keepdims=True) - h.tri[e]) * CORNER_INSET
+            at = corners.reshape(-1, 3) + n_s * caster.offset
+            irr = gather_irradiance(at, n_s, h, emit_node, caster, gen, rep)
+            if lights or env.max() > 0:
+                irr += lightmod.direct_irradiance(at, n_s, lights, env, caster, gen, ELEMENT_LIGHT_SAMPLES,
+                                                  rep)[:, :channels]
+            cache[need] = rho_all[kept_to_all[h.root[e]]][:, None, :channels] * irr.reshape(len(e), 3, channels)
+        return cache[patch]
+
+    return first_shot
+
+
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct, use_imp, clusters,
                  lights, env, caster, rng, channels, rep, report, estimate=None):
     """(combined, lighting) at the points; with estimate ({"solution": the solution part of the
@@ -661,15 +690,16 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     g = np.flatnonzero(gather)
     b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
 
+    kept_to_all = np.flatnonzero(to_kept >= 0)
+    first_shot = _first_shot(h, kept_to_all, rho_all, emit_all, lights, env, caster, rng, channels, rep)
+
     def gathered(at, normals, gen, on_progress=None, touches=None):
         """(len(at), C) irradiance at positions `at`: the hierarchy's light and the lights'."""
-        e = gather_irradiance(at, normals, h, b_node, caster, gen, rep, on_progress, clusters, touches)
+        e = gather_irradiance(at, normals, h, b_node, caster, gen, rep, on_progress, clusters, touches, first_shot)
         if lights or env.max() > 0:
             e += lightmod.direct_irradiance(at, normals, lights, env, caster, gen, POINT_LIGHT_SAMPLES,
                                             rep)[:, :channels]
         return e
-
-    kept_to_all = np.flatnonzero(to_kept >= 0)
 
     def face_values(tri_ids):
         return rho_all[tri_ids][:, :channels], emit_all[tri_ids][:, :channels]
@@ -679,7 +709,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         (solver.corners); count: add them to the report."""
         found = []
         e = gathered(p[ids], nrm[ids], gen, on_progress, found)
-        touches = corners.Touch.join(found)
+        touches = corners.Touch.join(found, channels)
         if len(touches.point) == 0:
             return e
 
@@ -693,12 +723,12 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
             q_e = gathered(q, n_q, gen, None, q_found)
             if count:
                 report.edge_points["partners"] += len(q)
-            return (q_e, *face_values(tri_ids), q, n_q, corners.Touch.join(q_found))
+            return (q_e, *face_values(tri_ids), q, n_q, corners.Touch.join(q_found, channels))
 
         if count:
             report.edge_points["points"] += len(np.unique(touches.point))
         rho_p, emit_p = (np.where((tri[ids] >= 0)[:, None], x, 0.0) for x in face_values(np.clip(tri[ids], 0, None)))
-        return corners.couple(e, rho_p, emit_p, p[ids], nrm[ids], touches, b_node, h, partners,
+        return corners.couple(e, rho_p, emit_p, p[ids], nrm[ids], touches, h, partners,
                               corners.TOUCH * caster.diagonal)
 
     if len(g):

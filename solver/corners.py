@@ -39,14 +39,15 @@ class Touch:
     weight: np.ndarray  # (R,) visible form factor the gather gave the source
     where: np.ndarray  # (R, 3) the source's point nearest the gathered point
     inside: np.ndarray  # (R, 3) the centre of the source sub-triangle
+    radiosity: np.ndarray  # (R, C) the radiosity the gather gave the source
 
     @staticmethod
-    def join(parts: list) -> "Touch":
+    def join(parts: list, channels: int = 1) -> "Touch":
         if not parts:
             return Touch(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0),
-                         np.zeros((0, 3)), np.zeros((0, 3)))
+                         np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, channels)))
         return Touch(*(np.concatenate([getattr(t, k) for t in parts]) for k in
-                       ("point", "element", "side", "weight", "where", "inside")))
+                       ("point", "element", "side", "weight", "where", "inside", "radiosity")))
 
 
 def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -57,16 +58,17 @@ def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.einsum("nk,nkc->nc", w, tri)
 
 
-def touching(point, p, tri, element, side, weight, tol) -> Touch:
+def touching(point, p, tri, element, side, weight, radiosity, tol) -> Touch:
     """The gathered (point, source sub-triangle) pairs whose source passes within tol of the point."""
     where = closest_on_triangles(tri, p)
     near = np.einsum("nc,nc->n", where - p, where - p) < tol * tol
-    return Touch(point[near], element[near], side[near], weight[near], where[near], tri[near].mean(axis=1))
+    return Touch(point[near], element[near], side[near], weight[near], where[near], tri[near].mean(axis=1),
+                 radiosity[near])
 
 
-def couple(irr, rho, emit, points, normals, touches: Touch, b_node, h, gather_partners, tol):
-    """(P, C) irradiance at the points with the touching sources' element values replaced by the
-    solved values at the edge. irr (P, C) as gathered; rho, emit (P, C) of the points' faces;
+def couple(irr, rho, emit, points, normals, touches: Touch, h, gather_partners, tol):
+    """(P, C) irradiance at the points with what the gather read for the touching sources replaced by
+    the solved values at the edge. irr (P, C) as gathered; rho, emit (P, C) of the points' faces;
     touches their Touch records; gather_partners(where (Q,3), inside (Q,3), element (Q,), side (Q,))
     -> (irr, rho, emit, positions, normals, touches) of partner points placed at `where` on those
     sources, moved toward `inside`."""
@@ -84,10 +86,10 @@ def couple(irr, rho, emit, points, normals, touches: Touch, b_node, h, gather_pa
     owner = touches.point[best]
     q_irr, q_rho, q_emit, q_pos, q_nrm, q_touch = gather_partners(touches.where[best], touches.inside[best],
                                                                   touches.element[best], touches.side[best])
-    # every coupled record: (node, source element, side, weight, target node); a point's go to
+    # every coupled record: (node, weight, radiosity the gather read, target node); a point's go to
     # its partners
     node, target = [touches.point], [n_pts + group]
-    elem, side, weight = [touches.element], [touches.side], [touches.weight]
+    weight, read = [touches.weight], [touches.radiosity]
     # a partner's touches go to its owner or the owner's other partners, on the touched plane
     members = np.argsort(owner, kind="stable")  # partners sorted by owner
     start = np.searchsorted(owner[members], np.arange(n_pts + 1))
@@ -108,16 +110,15 @@ def couple(irr, rho, emit, points, normals, touches: Touch, b_node, h, gather_pa
         hit = on_plane.any(axis=1)
         node.append(n_pts + q_touch.point[hit])
         target.append(cand[np.arange(len(cand)), np.argmax(on_plane, axis=1)][hit])
-        elem.append(q_touch.element[hit])
-        side.append(q_touch.side[hit])
         weight.append(q_touch.weight[hit])
-    node, target, elem, side, weight = (np.concatenate(x) for x in (node, target, elem, side, weight))
+        read.append(q_touch.radiosity[hit])
+    node, target, weight, read = (np.concatenate(x) for x in (node, target, weight, read))
     # what each node gathers from everything but its coupled touches
     e_all = np.concatenate([irr, q_irr])
     rho_all = np.concatenate([rho, q_rho])
     emit_all = np.concatenate([emit, q_emit])
     open_part = e_all.copy()
-    np.add.at(open_part, node, -weight[:, None] * b_node[2 * elem + side])
+    np.add.at(open_part, node, -weight[:, None] * read)
     b = np.pi * emit_all + rho_all * e_all
     for _ in range(SWEEPS):
         coupled = open_part.copy()

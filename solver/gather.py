@@ -16,7 +16,7 @@ import numpy as np
 from .cluster import Clusters
 from .corners import TOUCH, touching
 from .formfactor import point_polygon
-from .hierarchy import Hierarchy, children_of, sample_triangles
+from .hierarchy import Hierarchy, barycentric, children_of, sample_triangles
 
 NEAR = 0.5  # open an element whose size exceeds this fraction of its distance
 MAX_VIRTUAL_DEPTH = 4  # extra splits of a partly visible leaf (4**4 sub-triangles)
@@ -114,12 +114,16 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
 
 
 def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, reporter=None, on_progress=None,
-                      clusters: Clusters | None = None, touches: list | None = None):
+                      clusters: Clusters | None = None, touches: list | None = None, first_shot=None):
     """(P, C) irradiance at points (P,3) on the side of normals (P,3) from patch radiosity b_node
     (element patches 2N, then one row per cluster). With clusters, the traversal starts at the
     top of the cluster tree, so far-away groups of triangles cost one formula and a few rays.
     With a list `touches`, the sources that touch a point (a wall meeting its floor) are
-    appended to it as `Touch`es, for solver.corners."""
+    appended to it as `Touch`es, for solver.corners. first_shot(patches (n,)) -> (n, 3, C): the
+    reflected first-shot light (rho x direct irradiance) at each element patch's corners; the
+    pieces a leaf is split into below the hierarchy then vary linearly with it about the leaf's
+    value (the top of a wall grazed by a lamp just under the ceiling is dark at the ceiling and
+    bright a few centimetres down, and a ceiling point beside it sees mostly that top strip)."""
     n_pts = len(points)
     channels = b_node.shape[1]
     out = np.zeros((n_pts, channels))
@@ -153,6 +157,14 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             live = np.flatnonzero(ahead & bright[2 * e_id + side] & ((want < 0) | (want == side)))
             p_id, e_id, tri, depth, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, p, n, c, side))
             b = b_node[2 * e_id + side]
+            if first_shot is not None and (depth > 0).any():
+                # pieces of leaves near the point (far ones are seen at about one angle: their mean)
+                v = np.flatnonzero(depth > 0)
+                leaf_c = h.tri[e_id[v]].mean(axis=1) - p[v]
+                v = v[size[e_id[v]] > NEAR * np.sqrt(np.einsum("nc,nc->n", leaf_c, leaf_c))]
+                corner = first_shot(2 * e_id[v] + side[v])
+                lam = barycentric(h.tri[e_id[v]], c[v])
+                b[v] = np.maximum(b[v] + np.einsum("mk,mkc->mc", lam, corner) - corner.mean(axis=1), 0.0)
             dc = c - p
             dist = np.sqrt(np.einsum("nc,nc->n", dc, dc))
             real_kids = (depth == 0) & (h.child[e_id] >= 0)
@@ -191,7 +203,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             if touches is not None:
                 near_done = np.flatnonzero(done & near)
                 touches.append(touching(p_id[near_done], p[near_done], tri[near_done], e_id[near_done],
-                                        side[near_done], (f * vis)[near_done], TOUCH * caster.diagonal))
+                                        side[near_done], (f * vis)[near_done], b[near_done], TOUCH * caster.diagonal))
             # next frontier: real children, or geometric sub-triangles of a leaf
             rk = np.flatnonzero(open_kids)
             vk = np.flatnonzero(open_virtual & ~open_kids)

@@ -37,17 +37,17 @@ def test_two_faces_at_an_edge_solve_their_coupled_values():
     o_p, o_q = 0.3, 0.7  # what each gathers from the rest of the scene
     irr_p = np.array([[o_p + w * 2.0]])
     touches = Touch(np.array([0]), np.array([1]), np.array([1]), np.array([w]), np.array([[0.0, 0.0, 1e-6]]),
-                    np.array([[0.0, 0.0, 0.5]]))
+                    np.array([[0.0, 0.0, 0.5]]), b_elem[[3]])
 
     def partners(where, inside, element, side):
         assert np.allclose(where, [[0.0, 0.0, 1e-6]])
         back = Touch(np.array([0]), np.array([0]), np.array([0]), np.array([w]), np.array([[1e-6, 0.0, 1e-6]]),
-                     np.array([[0.5, 0.0, 0.0]]))
+                     np.array([[0.5, 0.0, 0.0]]), b_elem[[0]])
         return (np.array([[o_q + w * 2.0]]), np.array([[rho_b]]), np.array([[e_b]]), np.array([[1e-6, 0.0, 1e-6]]),
                 np.array([[1.0, 0.0, 0.0]]), back)
 
     irr = couple(irr_p, np.array([[rho_a]]), np.array([[e_a]]), np.array([[1e-6, 0.0, 0.0]]),
-                 np.array([[0.0, 0.0, 1.0]]), touches, b_elem, _Flat, partners, 1e-4)
+                 np.array([[0.0, 0.0, 1.0]]), touches, _Flat, partners, 1e-4)
     # B_p = rho_a (o_p + w B_q), B_q = pi e_b + rho_b (o_q + w B_p)
     m = np.array([[1.0, -rho_a * w], [-rho_b * w, 1.0]])
     b_p, b_q = np.linalg.solve(m, [rho_a * o_p, np.pi * e_b + rho_b * o_q])
@@ -58,7 +58,7 @@ def test_two_faces_at_an_edge_solve_their_coupled_values():
 def test_nothing_touches_nothing_changes():
     irr = np.array([[1.0], [2.0]])
     out = couple(irr, np.ones((2, 1)), np.zeros((2, 1)), np.zeros((2, 3)), np.zeros((2, 3)), Touch.join([]),
-                 np.zeros((4, 1)), _Flat, None, 1e-4)
+                 _Flat, None, 1e-4)
     assert out is irr
 
 

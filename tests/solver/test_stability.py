@@ -240,8 +240,10 @@ def test_emitters_spanning_eight_decades_in_one_scene():
     - All lamps times 1e-6: every value times 1e-6 to 1e-9 relative (float64 rounding): no
       threshold or epsilon is absolute in radiance.
     - No refinement (budget 1, so every box has the same elements): each box's values divided
-      by its lamp's strength agree with those of the unit-lamp box within 5 % (the boxes draw
-      different random rays: 2.9 % measured). Float32 anywhere would quantise the 1e-4 box to
+      by its lamp's strength agree with those of the unit-lamp box within 10 % (the boxes draw
+      different random rays: 4.4-7.1 % worst point over three seeds, 1.0-1.1 % RMS; the final
+      gather's pieces of these 0.5 m elements follow the lamp's first shot across them, which
+      makes their shadow rays count for more). Float32 anywhere would quantise the 1e-4 box to
       steps of 1e4 x 6e-8 = 6e-4, several times its values.
     - Refined: effort follows power (the error is relative to the whole scene's response), so
       the dim boxes keep coarser elements; each stays within 10 % of the same box baked alone
@@ -268,7 +270,7 @@ def test_emitters_spanning_eight_decades_in_one_scene():
     norm = fixed.reshape(5, per_box, 3) / strengths[:, None, None]
     spread = np.abs(norm / norm[2] - 1).max(axis=(1, 2))
     print("budget 1: per-box max relative difference to the unit box", np.round(spread, 4))
-    assert spread.max() < 0.05
+    assert spread.max() < 0.10
 
     assert np.all(np.isfinite(r)) and np.all(r >= 0)
     worst = []
