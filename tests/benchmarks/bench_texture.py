@@ -11,10 +11,11 @@ COMBINED, margin 0. Errors are measured against that 256^2 reference on the floo
 texels brighter than 5 % of the mean, relative to our value, the reference's own noise
 subtracted in quadrature:
 
-* ours: the 1024^2 lightmap box-averaged 4 x 4 down to 256^2 (a 256^2 texel's box is exactly the
-  16 texels' boxes) against the reference;
+* ours: the 1024^2 lightmap pooled down to 256^2 over the central 2 x 2 of each 4 x 4 block (the
+  part of a 256^2 texel that its footprint, the central half texel as in Cycles, covers) against
+  the reference;
 * Cycles: unbiased, so its per-texel error at N samples is its noise, sigma(N) = sigma_ref *
-  sqrt(N_ref / N) (checked here against a 1024^2 Cycles bake box-averaged the same way).
+  sqrt(N_ref / N) (checked here against a 1024^2 Cycles bake pooled the same way).
 
 Equal error: the sample count N_eq where Cycles' per-texel noise equals our error, and the time
 of a 1024^2 Cycles bake at N_eq from a straight-line fit t = a + b N over the sample counts run.
@@ -44,8 +45,11 @@ REF = os.path.join(ROOT, "tests", "data", "texture", "cornell_texture_256.npz")
 
 
 def pool(img, k):
+    """The k x k blocks of img averaged over their central k/2 x k/2 texels: the part of a texel of
+    the k-times coarser reference that its footprint (the central half texel, as in Cycles' image
+    bake) covers."""
     h, w = img.shape[:2]
-    return img.reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+    return img.reshape(h // k, k, w // k, k, -1)[:, k // 4:k - k // 4, :, k // 4:k - k // 4].mean(axis=(1, 3))
 
 
 def rel_rms(ours, ref, noise, mask):
@@ -137,7 +141,8 @@ def main(argv=None):
     runs = []
     for n, t in zip(bakes["cycles_samples"], bakes["cycles_seconds"]):
         craw, _, _ = rel_rms(pool(bakes[f"cycles_{n}"][..., :3], k), r, noise, mask)
-        predicted = math.sqrt(sig ** 2 * params["samples"] / (k * k * n) + sig ** 2)
+        pooled = (k - 2 * (k // 4)) ** 2
+        predicted = math.sqrt(sig ** 2 * params["samples"] / (pooled * n) + sig ** 2)
         runs.append((int(n), float(t)))
         print(f"cycles {size}^2 at {n} spp: {t:.1f} s; pooled to {int(ref['size'])}^2 vs reference "
               f"{craw * 100:.2f} % (the noise model predicts {predicted * 100:.2f} %)", flush=True)

@@ -276,11 +276,10 @@ def test_cli_texture_flags_write_files(fresh, mod, tmp_path, capsys):
 SLOW = pytest.mark.skipif(
     not os.environ.get("RADIOSITY_SLOW_TESTS"),
     reason="slow (seven 256^2 lightmaps: ~70k gathered points plus the solve, ~4 min on two cores); run "
-           "`make test-lightmaps`. Measured 2026-12-18 07:22 UTC (texels averaged over Cycles' half-texel "
-           "footprint, texels by an edge on 8 x 8 samples) at error 0.05: 2.07 % noise-corrected relative RMS "
-           "(raw 9.51 %, the 2 x 128-spp reference's own noise 9.28 %; floor 2.35 %, ceiling 2.75 %, short block "
-           "2.95 %, the others 1.3-1.6 %; 05:50 UTC with whole-texel boxes: 2.59 %, floor 4.78 %) against the 2 % "
-           "bar: not met")
+           "`make test-lightmaps`. Measured 2026-12-18 07:45 UTC at error 0.05: 1.91 % noise-corrected relative "
+           "RMS (raw 9.49 %, the 2 x 128-spp reference's own noise 9.29 %; floor 2.35 %, ceiling 2.63 %, short "
+           "block 2.11 %, the others 1.3-1.6 %; 224 s) against the 2 % bar: met. Earlier today 2.59 % (whole-texel "
+           "boxes: floor 4.78 %), 2.07 % (Cycles' half-texel footprint, edge texels resampled)")
 
 
 @SLOW
