@@ -16,6 +16,13 @@ Each gathered point gets a partner point on every element it touches, gathered l
 partner's touches go back to its point or to the point's other partners (a room corner's three
 faces), or else keep the element's value. Jacobi iterations solve the system: each hop passes on
 at most rho times the touching share of the hemisphere (1/2 at a right angle).
+
+A point near an edge but not on it (a lightmap texel a few millimetres from the wall) sees
+mostly the wall's strip along the edge, whose radiosity lies between the edge's and the
+element's: sources that meet the point's plane within NEAR_EDGE of their element's size are
+coupled too, to one partner per plane at the point's foot on the edge, keeping a share of the
+element value that grows linearly with their distance (0 at the edge, all of it at the reach).
+On the Cornell lightmaps the ceiling's border texels were 6-9 % bright without it.
 """
 from __future__ import annotations
 
@@ -26,6 +33,11 @@ import numpy as np
 from .hierarchy import barycentric
 
 TOUCH = 1e-4  # of the scene diagonal: a source this close to a point touches it
+# A source that meets the point's own plane (a wall below a ceiling point near their edge) and
+# passes within NEAR_EDGE of its element's size of the point touches it too, with a share of its
+# element value that grows with that distance: such a point sees mostly the source's strip along
+# the edge, whose radiosity is between the edge's (solved here) and the element's
+NEAR_EDGE = 0.5
 PLANE_COS = 0.999  # a partner lies on a touching source's plane when their normals agree this well ...
 PLANE_GAP = 10.0  # ... and it is within this many TOUCH distances of the plane
 SWEEPS = 60  # Jacobi sweeps (rho = 0.999 on both faces of a right angle still gains 1e-5 per 20)
@@ -40,14 +52,15 @@ class Touch:
     where: np.ndarray  # (R, 3) the source's point nearest the gathered point
     inside: np.ndarray  # (R, 3) the centre of the source sub-triangle
     radiosity: np.ndarray  # (R, C) the radiosity the gather gave the source
+    share: np.ndarray  # (R,) of it kept in the coupled value (0 at the edge, 1 at NEAR_EDGE)
 
     @staticmethod
     def join(parts: list, channels: int = 1) -> "Touch":
         if not parts:
             return Touch(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0),
-                         np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, channels)))
+                         np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, channels)), np.zeros(0))
         return Touch(*(np.concatenate([getattr(t, k) for t in parts]) for k in
-                       ("point", "element", "side", "weight", "where", "inside", "radiosity")))
+                       ("point", "element", "side", "weight", "where", "inside", "radiosity", "share")))
 
 
 def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -58,12 +71,17 @@ def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.einsum("nk,nkc->nc", w, tri)
 
 
-def touching(point, p, tri, element, side, weight, radiosity, tol) -> Touch:
-    """The gathered (point, source sub-triangle) pairs whose source passes within tol of the point."""
+def touching(point, p, n, tri, element, side, weight, radiosity, element_size, tol) -> Touch:
+    """The gathered (point, source sub-triangle) pairs whose source passes within tol of the point
+    (p, normal n), or meets its plane and passes within NEAR_EDGE x element_size of it."""
     where = closest_on_triangles(tri, p)
-    near = np.einsum("nc,nc->n", where - p, where - p) < tol * tol
+    d = np.sqrt(np.einsum("nc,nc->n", where - p, where - p))
+    reach = np.maximum(NEAR_EDGE * element_size, tol)
+    meets = np.abs(np.einsum("nkc,nc->nk", tri - p[:, None, :], n)).min(axis=1) < tol
+    near = (d < tol) | (meets & (d < reach))
+    share = np.where(d < tol, 0.0, np.clip(d / reach, 0.0, 1.0))
     return Touch(point[near], element[near], side[near], weight[near], where[near], tri[near].mean(axis=1),
-                 radiosity[near])
+                 radiosity[near], share[near])
 
 
 def couple(irr, rho, emit, points, normals, touches: Touch, h, gather_partners, tol):
@@ -77,8 +95,15 @@ def couple(irr, rho, emit, points, normals, touches: Touch, h, gather_partners, 
     n_pts = len(irr)
     # each touched element gets a partner, at the nearest point of its strongest touching piece and
     # just inside that piece: beside a block's corner the floor is lit on one side of the corner
-    # and in the block's shadow on the other
-    key = np.stack([touches.point, touches.element], axis=1)
+    # and in the block's shadow on the other. Sources a point is only near share one partner per
+    # plane (a ceiling point a centimetre from a wall is near several of the wall's elements)
+    facing = h.normal[touches.element] * (1.0 - 2.0 * touches.side)[:, None]
+    plane = np.round(np.column_stack([facing * 1e3, np.einsum("nc,nc->n", facing, touches.where)
+                                      / (PLANE_GAP * tol)])).astype(np.int64)
+    plane_id = np.unique(plane, axis=0, return_inverse=True)[1].reshape(-1)
+    pair = touches.point * (int(touches.element.max()) + 1) + touches.element
+    only_near = ~np.isin(pair, pair[touches.share == 0])
+    key = np.stack([touches.point, np.where(only_near, -1 - plane_id, touches.element)], axis=1)
     group = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
     order = np.lexsort((touches.weight, group))  # by group, then weight
     last = np.append(group[order][1:] != group[order][:-1], True)
@@ -89,7 +114,7 @@ def couple(irr, rho, emit, points, normals, touches: Touch, h, gather_partners, 
     # every coupled record: (node, weight, radiosity the gather read, target node); a point's go to
     # its partners
     node, target = [touches.point], [n_pts + group]
-    weight, read = [touches.weight], [touches.radiosity]
+    weight, read, share = [touches.weight], [touches.radiosity], [touches.share]
     # a partner's touches go to its owner or the owner's other partners, on the touched plane
     members = np.argsort(owner, kind="stable")  # partners sorted by owner
     start = np.searchsorted(owner[members], np.arange(n_pts + 1))
@@ -112,16 +137,17 @@ def couple(irr, rho, emit, points, normals, touches: Touch, h, gather_partners, 
         target.append(cand[np.arange(len(cand)), np.argmax(on_plane, axis=1)][hit])
         weight.append(q_touch.weight[hit])
         read.append(q_touch.radiosity[hit])
-    node, target, weight, read = (np.concatenate(x) for x in (node, target, weight, read))
+        share.append(q_touch.share[hit])
+    node, target, weight, read, share = (np.concatenate(x) for x in (node, target, weight, read, share))
     # what each node gathers from everything but its coupled touches
     e_all = np.concatenate([irr, q_irr])
     rho_all = np.concatenate([rho, q_rho])
     emit_all = np.concatenate([emit, q_emit])
     open_part = e_all.copy()
-    np.add.at(open_part, node, -weight[:, None] * read)
+    np.add.at(open_part, node, -((1.0 - share) * weight)[:, None] * read)
     b = np.pi * emit_all + rho_all * e_all
     for _ in range(SWEEPS):
         coupled = open_part.copy()
-        np.add.at(coupled, node, weight[:, None] * b[target])
+        np.add.at(coupled, node, ((1.0 - share) * weight)[:, None] * b[target])
         b = np.pi * emit_all + rho_all * coupled
     return np.maximum(coupled[:n_pts], 0.0)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cluster import Clusters
-from .corners import TOUCH, touching
+from .corners import NEAR_EDGE, TOUCH, touching
 from .formfactor import point_polygon
 from .hierarchy import Hierarchy, barycentric, children_of, sample_triangles
 
@@ -201,9 +201,11 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             done = test & ~open_virtual & ~open_kids
             np.add.at(out, p_id[done], (f[done] * vis[done])[:, None] * b[done])
             if touches is not None:
-                near_done = np.flatnonzero(done & near)
-                touches.append(touching(p_id[near_done], p[near_done], tri[near_done], e_id[near_done],
-                                        side[near_done], (f * vis)[near_done], b[near_done], TOUCH * caster.diagonal))
+                reach = np.maximum(NEAR_EDGE * size[e_id], TOUCH * caster.diagonal)
+                near_done = np.flatnonzero(done & (dist - sz < reach))
+                touches.append(touching(p_id[near_done], p[near_done], n[near_done], tri[near_done], e_id[near_done],
+                                        side[near_done], (f * vis)[near_done], b[near_done], size[e_id[near_done]],
+                                        TOUCH * caster.diagonal))
             # next frontier: real children, or geometric sub-triangles of a leaf
             rk = np.flatnonzero(open_kids)
             vk = np.flatnonzero(open_virtual & ~open_kids)

@@ -37,12 +37,12 @@ def test_two_faces_at_an_edge_solve_their_coupled_values():
     o_p, o_q = 0.3, 0.7  # what each gathers from the rest of the scene
     irr_p = np.array([[o_p + w * 2.0]])
     touches = Touch(np.array([0]), np.array([1]), np.array([1]), np.array([w]), np.array([[0.0, 0.0, 1e-6]]),
-                    np.array([[0.0, 0.0, 0.5]]), b_elem[[3]])
+                    np.array([[0.0, 0.0, 0.5]]), b_elem[[3]], np.zeros(1))
 
     def partners(where, inside, element, side):
         assert np.allclose(where, [[0.0, 0.0, 1e-6]])
         back = Touch(np.array([0]), np.array([0]), np.array([0]), np.array([w]), np.array([[1e-6, 0.0, 1e-6]]),
-                     np.array([[0.5, 0.0, 0.0]]), b_elem[[0]])
+                     np.array([[0.5, 0.0, 0.0]]), b_elem[[0]], np.zeros(1))
         return (np.array([[o_q + w * 2.0]]), np.array([[rho_b]]), np.array([[e_b]]), np.array([[1e-6, 0.0, 1e-6]]),
                 np.array([[1.0, 0.0, 0.0]]), back)
 
@@ -52,6 +52,29 @@ def test_two_faces_at_an_edge_solve_their_coupled_values():
     m = np.array([[1.0, -rho_a * w], [-rho_b * w, 1.0]])
     b_p, b_q = np.linalg.solve(m, [rho_a * o_p, np.pi * e_b + rho_b * o_q])
     assert irr[0, 0] == pytest.approx(o_p + w * b_q, rel=1e-9)
+    assert b_p == pytest.approx(rho_a * irr[0, 0], rel=1e-9)
+
+
+def test_a_point_near_an_edge_keeps_its_share_of_the_element_value():
+    """The same right angle with p a distance off the edge: its touch of face B keeps a share s of
+    what the gather read (2.0) and takes 1 - s from the partner at the edge,
+    B_p = rho_A (O_p + w ((1 - s) B_q + s 2.0)). Exact to 1e-9 as above."""
+    rho_a, rho_b, e_b, w, share = 0.9, 0.5, 0.1, 0.4, 0.25
+    o_p, o_q = 0.3, 0.7
+    near = Touch(np.array([0]), np.array([1]), np.array([1]), np.array([w]), np.array([[0.0, 0.0, 1e-6]]),
+                 np.array([[0.0, 0.0, 0.5]]), np.array([[2.0]]), np.array([share]))
+
+    def partners(where, inside, element, side):
+        back = Touch(np.array([0]), np.array([0]), np.array([0]), np.array([w]), np.array([[1e-6, 0.0, 1e-6]]),
+                     np.array([[0.5, 0.0, 0.0]]), np.array([[2.0]]), np.zeros(1))
+        return (np.array([[o_q + w * 2.0]]), np.array([[rho_b]]), np.array([[e_b]]), np.array([[1e-6, 0.0, 1e-6]]),
+                np.array([[1.0, 0.0, 0.0]]), back)
+
+    irr = couple(np.array([[o_p + w * 2.0]]), np.array([[rho_a]]), np.array([[0.0]]), np.array([[3e-3, 0.0, 0.0]]),
+                 np.array([[0.0, 0.0, 1.0]]), near, _Flat, partners, 1e-4)
+    m = np.array([[1.0, -rho_a * w * (1 - share)], [-rho_b * w, 1.0]])
+    b_p, b_q = np.linalg.solve(m, [rho_a * (o_p + w * share * 2.0), np.pi * e_b + rho_b * o_q])
+    assert irr[0, 0] == pytest.approx(o_p + w * ((1 - share) * b_q + share * 2.0), rel=1e-9)
     assert b_p == pytest.approx(rho_a * irr[0, 0], rel=1e-9)
 
 
