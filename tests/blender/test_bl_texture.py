@@ -275,11 +275,12 @@ def test_cli_texture_flags_write_files(fresh, mod, tmp_path, capsys):
 
 SLOW = pytest.mark.skipif(
     not os.environ.get("RADIOSITY_SLOW_TESTS"),
-    reason="slow (seven 256^2 lightmaps: ~70k gathered points plus the solve, ~4 min on two cores); run "
-           "`make test-lightmaps`. Measured 2026-12-18 07:45 UTC at error 0.05: 1.91 % noise-corrected relative "
-           "RMS (raw 9.49 %, the 2 x 128-spp reference's own noise 9.29 %; floor 2.35 %, ceiling 2.63 %, short "
-           "block 2.11 %, the others 1.3-1.6 %; 224 s) against the 2 % bar: met. Earlier today 2.59 % (whole-texel "
-           "boxes: floor 4.78 %), 2.07 % (Cycles' half-texel footprint, edge texels resampled)")
+    reason="slow (seven 256^2 lightmaps: ~70k gathered points and their partners at edges plus the solve, ~6 min "
+           "on two cores); run `make test-lightmaps`. Measured 2026-12-18 09:02 UTC at error 0.05: 1.49 % "
+           "noise-corrected relative RMS (raw 9.46 %, the 2 x 128-spp reference's own noise 9.34 %; floor 1.98 %, "
+           "ceiling 1.86 %, short block 1.63 %, the others 0.8-1.5 %; 344 s) against the 2 % bar: met. Earlier today "
+           "2.59 % (whole-texel boxes), 2.07 % (Cycles' half-texel footprint), 1.91 % (first-shot pieces), 1.49 % "
+           "(points near a concave edge coupled)")
 
 
 @SLOW
