@@ -39,8 +39,8 @@ ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
 CLOSURE_ITERATIONS = 60
-CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 CLOSURE_TOLERANCE = 1e-7
+CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 
 
 @dataclass
