@@ -8,6 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
+# Width of the box a texel averages, in texels: half a texel, as in Cycles' image bake, whose
+# per-texel barycentric derivatives (Blender's bake_differentials) are half the true ones. With
+# the whole texel, the texels a block's outline crosses on the Cornell floor came out 26 % RMS
+# brighter than Cycles', 86 % of the floor lightmap's error.
+FOOTPRINT = 0.5
+# Texels by an edge (a block's outline, a shadow edge, the lamp's rim: their samples, or they and
+# a neighbour, differ by more than EDGE_SPREAD of the brighter) are averaged over EDGE_SAMPLES^2
+# samples instead: nine resolve the share of a texel on either side only to ninths, and miss a
+# sliver of a few per cent altogether (Cycles averages hundreds of samples a texel).
+EDGE_SPREAD = 0.25
+EDGE_SAMPLES = 8
+
 
 def rasterize(uv_tris: np.ndarray, width: int, height: int):
     """Texels whose centres fall in the UV triangles.
@@ -92,9 +104,10 @@ def box_filter(values, tri, bary, pixel, size, grad, uv_tris=None, neighbours=No
         grey = v.mean(axis=2)
         return v.mean(axis=1), np.ptp(grey, axis=1) > EDGE_SPREAD * np.maximum(grey.mean(axis=1), 1e-30)
 
+    offs = offsets(samples)
     for a in range(0, len(tri), chunk):
         ids = np.arange(a, min(len(tri), a + chunk))
-        rgb[ids], spread[ids] = average(ids, offsets(samples))
+        rgb[ids], spread[ids] = average(ids, offs)
         if check is not None:
             check()
     grey = np.zeros(w * h)
@@ -102,9 +115,10 @@ def box_filter(values, tri, bary, pixel, size, grad, uv_tris=None, neighbours=No
     covered = np.zeros(w * h, dtype=bool)
     covered[pixel] = True
     edge = np.flatnonzero(spread | (contrast(grey.reshape(h, w), covered.reshape(h, w)).reshape(-1)[pixel] > EDGE_SPREAD))
+    offs = offsets(max(EDGE_SAMPLES, samples))
     for a in range(0, len(edge), chunk):
         ids = edge[a:a + chunk]
-        rgb[ids] = average(ids, offsets(max(EDGE_SAMPLES, samples)))[0]
+        rgb[ids] = average(ids, offs)[0]
         if check is not None:
             check()
     return rgb, len(edge)
@@ -134,18 +148,6 @@ def bary_gradients(uv_tris: np.ndarray, width: int, height: int) -> np.ndarray:
     d1 = np.stack([e2[:, 1], -e2[:, 0]], axis=1) * inv[:, None]  # (dl1/dx, dl1/dy)
     d2 = np.stack([-e1[:, 1], e1[:, 0]], axis=1) * inv[:, None]
     return np.stack([-(d1 + d2), d1, d2], axis=2)
-
-# Width of the box a texel averages, in texels: half a texel, as in Cycles' image bake, whose
-# per-texel barycentric derivatives (Blender's bake_differentials) are half the true ones. With
-# the whole texel, the texels a block's outline crosses on the Cornell floor came out 26 % RMS
-# brighter than Cycles', 86 % of the floor lightmap's error.
-FOOTPRINT = 0.5
-# Texels by an edge (a block's outline, a shadow edge, the lamp's rim: their samples, or they and
-# a neighbour, differ by more than EDGE_SPREAD of the brighter) are averaged over EDGE_SAMPLES^2
-# samples instead: nine resolve the share of a texel on either side only to ninths, and miss a
-# sliver of a few per cent altogether (Cycles averages hundreds of samples a texel).
-EDGE_SPREAD = 0.25
-EDGE_SAMPLES = 8
 
 
 def mirror(u: np.ndarray, top: np.ndarray) -> np.ndarray:

@@ -71,12 +71,12 @@ def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.einsum("nk,nkc->nc", w, tri)
 
 
-def touching(point, p, n, tri, element, side, weight, radiosity, element_size, tol) -> Touch:
+def touching(point, p, n, tri, element, side, weight, radiosity, reach, tol) -> Touch:
     """The gathered (point, source sub-triangle) pairs whose source passes within tol of the point
-    (p, normal n), or meets its plane and passes within NEAR_EDGE x element_size of it."""
+    (p, normal n), or meets its plane and passes within reach (NEAR_EDGE x its element's size,
+    at least tol) of it."""
     where = closest_on_triangles(tri, p)
     d = np.sqrt(np.einsum("nc,nc->n", where - p, where - p))
-    reach = np.maximum(NEAR_EDGE * element_size, tol)
     meets = np.abs(np.einsum("nkc,nc->nk", tri - p[:, None, :], n)).min(axis=1) < tol
     near = (d < tol) | (meets & (d < reach))
     share = np.where(d < tol, 0.0, np.clip(d / reach, 0.0, 1.0))

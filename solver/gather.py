@@ -204,7 +204,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
                 reach = np.maximum(NEAR_EDGE * size[e_id], TOUCH * caster.diagonal)
                 near_done = np.flatnonzero(done & (dist - sz < reach))
                 touches.append(touching(p_id[near_done], p[near_done], n[near_done], tri[near_done], e_id[near_done],
-                                        side[near_done], (f * vis)[near_done], b[near_done], size[e_id[near_done]],
+                                        side[near_done], (f * vis)[near_done], b[near_done], reach[near_done],
                                         TOUCH * caster.diagonal))
             # next frontier: real children, or geometric sub-triangles of a leaf
             rk = np.flatnonzero(open_kids)
