@@ -15,6 +15,8 @@ def parser():
     p.add_argument("--target", choices=["vertex", "texture"], default=None)
     p.add_argument("--quantity", choices=["combined", "lighting"], default=None)
     p.add_argument("--no-importance", action="store_true", help="view-independent bake")
+    p.add_argument("--gather-unseen", action="store_true",
+                   help="with importance: also gather where no camera looks (default: element values there)")
     p.add_argument("--error", type=float, default=None, metavar="E", help="target relative error")
     p.add_argument("--time-limit", type=float, default=None, metavar="S", help="refinement seconds, 0 = none")
     p.add_argument("--max-elements", type=int, default=None)
@@ -48,6 +50,8 @@ def apply_args(props, args):
         props.quantity = args.quantity.upper()
     if args.no_importance:
         props.use_importance = False
+    if args.gather_unseen:
+        props.gather_unseen = True
     if args.error is not None:
         props.error_threshold = args.error
     if args.time_limit is not None:

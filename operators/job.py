@@ -203,7 +203,8 @@ def _prepare(context, props) -> BakeJob:
                          emission=ex.emission, lights=light_list, environment=environment,
                          detectors=cameras, triangle_face=ex.triangle_face)
     points = solver.BakePoints(positions=ex.positions, normals=ex.normals, triangles=ex.point_triangles)
-    settings = solver.Settings(use_importance=use_importance, error_threshold=float(props.error_threshold),
+    settings = solver.Settings(use_importance=use_importance, gather_unseen=bool(props.gather_unseen),
+                               error_threshold=float(props.error_threshold),
                                max_elements=int(props.max_elements),
                                max_links=int(props.max_links), time_limit=float(props.time_limit))
     info = {

@@ -8,7 +8,7 @@ import numpy as np
 
 from . import corners
 from . import lights as lightmod
-from .detector import trace_detectors
+from .detector import seen_points, trace_detectors
 from .events import Reporter
 from .gather import gather_irradiance
 from .estimate import pick, point_error, relative_rms, solution_part
@@ -57,6 +57,22 @@ class BakeResult:
 
 
 @dataclass
+class View:
+    """What the detectors see, for the final gather: with importance on it runs only at points
+    a camera looks at (the gathered value is what the detector reads; elsewhere it changes no
+    response, and the hierarchy's own value stands), unless gather_unseen."""
+    sides: np.ndarray  # (2 roots,) bool: input-triangle sides some camera ray hits
+    cameras: list  # the detectors, in the solver's frame
+    gather_unseen: bool = False
+
+    def looks_at(self, positions, normals, root_side, caster) -> np.ndarray:
+        """(P,) bool: points on a side a camera ray hits (root_side: 2 root + side, or -1), or
+        themselves in a camera's view."""
+        hit = np.where(root_side >= 0, self.sides[np.maximum(root_side, 0)], False)
+        return hit | seen_points(self.cameras, caster, positions, normals)
+
+
+@dataclass
 class Solution:
     """Everything the final gather needs, kept so more points can be gathered after the bake."""
     scene: Scene
@@ -79,6 +95,7 @@ class Solution:
     channels: int
     split: Split | None = None  # input triangles cut along contact outlines (tris_all are the pieces)
     frame: Frame | None = None  # v and every position below are in this frame (solver.frame)
+    view: View | None = None  # with importance: where the final gather runs
 
     @property
     def world_vertices(self) -> np.ndarray:
@@ -98,8 +115,10 @@ class Solution:
         t = np.asarray(self.scene.vertices, dtype=np.float64)[np.asarray(self.scene.triangles)[par]]
         return par, np.einsum("nk,nkc->nc", a, t), np.einsum("nk,nkc->nc", c, t), height * self.frame.size
 
-    def evaluate(self, points: BakePoints, on_event=None, cancel=None, pieces: bool = False):
-        """points (world space) on Scene.triangles, or with pieces=True on this solution's tris_all."""
+    def evaluate(self, points: BakePoints, on_event=None, cancel=None, pieces: bool = False,
+                 everywhere: bool = False):
+        """points (world space) on Scene.triangles, or with pieces=True on this solution's tris_all;
+        everywhere: gather at every point, also where no camera looks (see View)."""
         rep = Reporter(on_event, cancel)
         report = RunReport(self.settings)
         points = self.frame.points(points)
@@ -114,7 +133,7 @@ class Solution:
             res = _reconstruct(points, self.tris_all, self.v, self.to_kept, self.rho_all, self.emit_all, self.face_ends,
                                self.hierarchy, self.transport, self.b, self.psi, self.direct,
                                self.use_importance, self.clusters, self.lights, self.environment, caster, rng,
-                               self.channels, rep, report)
+                               self.channels, rep, report, view=None if everywhere else self.view)
             return tuple(np.where(broken[:, None], 0.0, x) for x in res)
         finally:
             caster.close()
@@ -399,12 +418,14 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             else:
                 rep.warn("detector", "no camera: baking view-independently (importance off)")
         in_view = None  # (2 roots,) face sides the camera sees: the points the final estimate is for
+        view = None
         if hits is None:
             report.skip("importance", "view-independent bake (importance off or no camera)")
             report.importance = False
         else:
             report.importance = True
             in_view = np.bincount(2 * hits.triangle + hits.side, minlength=2 * len(tris)) > 0
+            view = View(in_view, list(scene.detectors), settings.gather_unseen)
 
         # first shot from lights and the world, per element side
         def element_direct(ids):
@@ -591,7 +612,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         face_ends = _face_ends(v, tris_all)
         res = _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct,
                            hits is not None, clusters,
-                           lights, env, caster, rng, channels, rep, report,
+                           lights, env, caster, rng, channels, rep, report, view=view,
                            estimate={"solution": solution_part(change) if change is not None else bound,
                                      "in_view": in_view})
         report.add_stage("gather")
@@ -601,7 +622,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
     solution = Solution(world_scene, settings, v, tris_all, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct,
-                        hits is not None, clusters, lights, env, channels, split, frame)
+                        hits is not None, clusters, lights, env, channels, split, frame, view)
     combined, lighting = (np.where(broken[:, None], 0.0, x) for x in res)
     return BakeResult(combined, lighting, report.as_dict(), h, solution)
 
@@ -635,9 +656,10 @@ def _first_shot(h, kept_to_all, rho_all, emit_all, lights, env, caster, rng, cha
 
 
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct, use_imp, clusters,
-                 lights, env, caster, rng, channels, rep, report, estimate=None):
+                 lights, env, caster, rng, channels, rep, report, view: View | None = None, estimate=None):
     """(combined, lighting) at the points; with estimate ({"solution": the solution part of the
-    estimate, "in_view": (2 roots,) bool or None}) also report.estimate (solver.estimate)."""
+    estimate, "in_view": (2 roots,) bool or None}) also report.estimate (solver.estimate);
+    with a view (importance on) the final gather runs only where it says."""
     pos_in = np.asarray(points.positions, dtype=np.float64).reshape(-1, 3)
     nrm_in = np.asarray(points.normals, dtype=np.float64).reshape(-1, 3)
     tri_in = np.asarray(points.triangles, dtype=np.int64).reshape(-1)
@@ -661,9 +683,9 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     k = to_kept[np.clip(tri, 0, len(to_kept) - 1)]
     k = np.where(tri >= 0, k, -1)
     # importance of the leaf under each point decides whether it is gathered
-    gather = np.ones(len(pos), dtype=bool)
     leaf_patch = np.full(len(pos), -1)
     side_of = np.zeros(len(pos), dtype=np.int64)
+    psi_zero = np.zeros(len(pos), dtype=bool)
     on = k >= 0
     if on.any():
         leaf = h.locate(k[on], _unit_bary(barycentric(v[tris_all[to_kept >= 0][k[on]]], pos[on])))
@@ -675,15 +697,22 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         if use_imp:
             # importance of the point's input-triangle side, not of its leaf: a leaf too small to
             # catch a camera ray (and lit by no reflection) has zero importance yet is in view
-            psi_root = t.pull_sum(psi.max(axis=1))[2 * k[on] + side]
-            gather[on] = psi_root > 0
-            # corners of one vertex are averaged into its colour (POINT domain): if the camera
-            # needs any of them, gather them all
-            at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1]
-            gather = (np.bincount(at.reshape(-1), weights=gather, minlength=len(pos)) > 0)[at.reshape(-1)]
-    n_skip = int((~gather).sum())
-    if n_skip:
-        report.skip("gather", f"{n_skip} bake points have zero importance: element values used, no gather")
+            psi_zero[on] = t.pull_sum(psi.max(axis=1))[2 * k[on] + side] <= 0
+    unseen = np.zeros(len(pos), dtype=bool)
+    if view is not None and not view.gather_unseen:
+        unseen = ~view.looks_at(pos, nrm, np.where(on, 2 * k + side_of, -1), caster)
+    gather = ~psi_zero & ~unseen
+    if use_imp:
+        # corners of one vertex are averaged into its colour (POINT domain): if the camera
+        # needs any of them, gather them all
+        at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1]
+        gather = (np.bincount(at.reshape(-1), weights=gather, minlength=len(pos)) > 0)[at.reshape(-1)]
+    n_zero, n_unseen = int((~gather & psi_zero).sum()), int((~gather & ~psi_zero).sum())
+    if n_zero:
+        report.skip("gather", f"{n_zero} bake points have zero importance: element values used, no gather")
+    if n_unseen:
+        report.skip("gather", f"{n_unseen} bake points no camera sees: element values used, no gather "
+                              "(Settings.gather_unseen gathers them too)")
     # nudge into the face and off it, so points on edges see neighbouring faces from inside
     p = _nudge(pos, tri, on, v, tris_all, face_ends, caster) + nrm * caster.offset
     irr = np.zeros((len(pos), channels))

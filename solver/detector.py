@@ -90,3 +90,29 @@ def trace_detectors(cameras, caster, vertices, triangles) -> CameraHits:
         z = np.zeros(0)
         return CameraHits(z.astype(np.int64), np.zeros((0, 3)), z.astype(np.int8), z, np.zeros((0, 3)))
     return CameraHits(*(np.concatenate(p) for p in zip(*parts)))
+
+
+def seen_points(cameras, caster, positions, normals) -> np.ndarray:
+    """(P,) bool: does some camera see the point's side directly (inside its view, facing it,
+    nothing in between)? Pixel rays can miss a face seen in a sliver (through a door, at a
+    grazing angle) whose vertices are still in the picture."""
+    seen = np.zeros(len(positions), dtype=bool)
+    for cam in cameras:
+        rot = np.asarray(cam.rotation, dtype=np.float64)
+        pos = np.asarray(cam.position, dtype=np.float64)
+        local = (positions - pos) @ rot  # camera coordinates, looking along -Z
+        depth = -local[:, 2]
+        x0, x1, y0, y1 = view_plane(cam)
+        if cam.projection == "ORTHO":
+            x, y = local[:, 0], local[:, 1]
+            eye = positions + depth[:, None] * rot[:, 2]  # the point's foot on the camera plane
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x, y = local[:, 0] / depth, local[:, 1] / depth
+            eye = np.broadcast_to(pos, positions.shape)
+        inside = (depth > cam.clip_start) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        inside &= np.einsum("nc,nc->n", normals, eye - positions) > 0
+        idx = np.flatnonzero(inside & ~seen)
+        if len(idx):
+            seen[idx] = caster.visible(eye[idx], positions[idx], None, normals[idx])
+    return seen

@@ -302,7 +302,9 @@ class _Shading:
         if len(miss):
             r = roots[first[miss]]
             pts = BakePoints(positions=pos[first[miss]], normals=nrm[first[miss]], triangles=self.kept_all[r])
-            c, li = self.solution.evaluate(pts, self.on_event, self.cancel, pieces=True)
+            # everywhere: the mesh is split where gathered values change, which element values
+            # (unseen points) do in steps at every element edge
+            c, li = self.solution.evaluate(pts, self.on_event, self.cancel, pieces=True, everywhere=True)
             hit[miss] = len(self.names) + np.arange(len(miss))
             self.names = np.concatenate([self.names, uniq[miss]])
             self.combined = np.concatenate([self.combined, c])

@@ -121,6 +121,9 @@ class BakePoints:
 @dataclass
 class Settings:
     use_importance: bool = True  # refine where the detectors look (Smits 92); off: view-independent
+    # with importance, the final gather runs only at points a camera sees (elsewhere the elements'
+    # values stand, as they change no detector response); True gathers every point
+    gather_unseen: bool = False
     error_threshold: float = 0.02  # stop when a refinement round changes the importance-weighted solution less
     max_elements: int = 200_000  # element budget; refinement stops there and the report says so
     max_links: int = 0  # link budget (links take most of the memory); 0 = from the memory available

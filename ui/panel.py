@@ -48,6 +48,7 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
         col.prop(s, "use_importance")
         sub = col.column()
         sub.active = s.use_importance
+        sub.prop(s, "gather_unseen")
         sub.prop(s, "camera_source")
         if s.camera_source == "COLLECTION":
             sub.prop(s, "camera_collection")

@@ -52,6 +52,10 @@ class RadiositySettings(bpy.types.PropertyGroup):
     use_importance: BoolProperty(
         name="Importance", default=True,
         description="Refine where the camera looks (Smits' importance); off: view-independent bake")
+    gather_unseen: BoolProperty(
+        name="Gather Unseen", default=False,
+        description="With importance: also run the final gather where no camera looks (slower); off: "
+                    "those points keep the solver's element values")
     camera_source: EnumProperty(
         name="Views",
         items=[("SCENE", "Scene Camera", "The scene's active camera"),
