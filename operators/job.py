@@ -213,6 +213,7 @@ def _prepare(context, props) -> BakeJob:
         "objects": [t.object_name for t in ex.targets], "points": int(len(ex.positions)),
         "triangles": int(len(ex.triangles)), "lights": len(light_list), "cameras": len(cameras),
         "use_importance": use_importance,
+        "gather_unseen": bool(props.gather_unseen),
     }
     plan = None
     if texture:
@@ -283,6 +284,7 @@ def summarize(job) -> dict:
         "quantity": job.info["quantity"],
         "attribute": job.info["attribute"],
         "use_importance": job.info["use_importance"],
+        "gather_unseen": job.info.get("gather_unseen", False),
     }
 
 

@@ -28,10 +28,21 @@ def test_cli_bakes_reports_and_saves(fresh, handler, tmp_path, capsys):
     assert (colors(bpy.data.objects["floor"]) == baked).all()
 
 
-def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys):
+def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys, tmp_path):
     cornell()
-    assert handler(["--time-limit", "5", "--error", "0.3", "--max-elements", "400", "--quiet"]) == 0
+    report = tmp_path / "report.json"
+    assert handler(["--time-limit", "5", "--error", "0.3", "--max-elements", "400", "--quiet",
+                    "--report", str(report)]) == 0
     assert capsys.readouterr().out.count("\n") == 1  # only the closing line
+    # with importance, the points no camera sees are not gathered, and the report says so
+    summary = json.loads(report.read_text())["summary"]
+    assert summary["use_importance"] and not summary["gather_unseen"]
+    assert any("no camera sees" in str(x) for x in summary["skipped"]), summary["skipped"]
+    assert handler(["--error", "0.3", "--max-elements", "400", "--quiet", "--gather-unseen",
+                    "--report", str(report)]) == 0
+    summary = json.loads(report.read_text())["summary"]
+    assert bpy.context.scene.radiosity.gather_unseen and summary["gather_unseen"]
+    assert not any("no camera sees" in str(x) for x in summary["skipped"]), summary["skipped"]
 
 
 def test_cli_failure_is_one_line_and_nonzero(fresh, handler, capsys):
