@@ -52,6 +52,11 @@ def sample_triangles(tri: np.ndarray, count: int, rng: np.random.Generator) -> n
     """(N,3,3) -> (N, count, 3) uniform points, stratified over `count` strata when count is 4**k."""
     u = rng.random((len(tri), count, 2))
     u = np.where((u[..., 0] + u[..., 1] > 1)[..., None], 1 - u, u)  # fold the square onto the triangle
+    if count == 1:  # barycentric weights: a third of the time of the broadcast below
+        w = np.empty((len(tri), 3))
+        w[:, 1:] = u[:, 0]
+        w[:, 0] = 1.0 - u[:, 0, 0] - u[:, 0, 1]
+        return np.einsum("nk,nkc->nc", w, tri)[:, None]
     sub = _strata(count)
     if sub is not None:  # the sample of stratum s goes into the s-th sub-triangle
         o = sub[:, 0]
