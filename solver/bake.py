@@ -187,6 +187,23 @@ def _nudge(pos, tri, on, v, tris_all, face_ends, caster):
     return np.where(on[:, None], p, pos)
 
 
+def _same_points(where, tri_ids, normals, pos, tri, nrm, diagonal, tol=1e-4):
+    """(Q,) for each partner place (where, on triangle tri_ids, side normal normals) the bake
+    point (pos, tri, nrm) at the same place on the same triangle side (within tol x diagonal), or -1."""
+    grid = 10.0 * tol * diagonal
+    keys = np.concatenate([np.column_stack([tri, np.floor(pos / grid)]),
+                           np.column_stack([tri_ids, np.floor(where / grid)])]).astype(np.int64)
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    point_of = np.full(inverse.max(initial=-1) + 1, -1)
+    point_of[inverse[:len(pos)]] = np.arange(len(pos))
+    same = point_of[inverse[len(pos):]]
+    k = np.maximum(same, 0)
+    close = np.linalg.norm(pos[k] - where, axis=1) < tol * diagonal
+    facing = np.einsum("nc,nc->n", nrm[k], normals) > 0.999
+    return np.where((same >= 0) & close & facing, same, -1)
+
+
 def _face_ends(v, tris):
     """(T, 3) bool: edge k of each triangle (opposite corner k) is not shared with a coplanar
     triangle facing the same way: the face ends there (a room's corner, an object's rim)."""
@@ -745,14 +762,27 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         def partners(where, inside, element, side):
             tri_ids = kept_to_all[h.root[element]]
             n_q = h.normal[element] * (1.0 - 2.0 * side)[:, None]
-            span = np.linalg.norm(inside - where, axis=1, keepdims=True)
-            where = where + (inside - where) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
-            q = _nudge(where, tri_ids, np.ones(len(where), bool), v, tris_all, face_ends, caster) + n_q * caster.offset
+            # a partner at a point just gathered (the wall's own corner at a floor's corner) reuses
+            # that point's value and touches instead of gathering again
+            same = _same_points(where, tri_ids, n_q, pos[ids], tri[ids], nrm[ids], caster.diagonal)
+            reuse, fresh = np.flatnonzero(same >= 0), np.flatnonzero(same < 0)
+            q = p[ids][np.maximum(same, 0)]
+            n_q[reuse] = nrm[ids][same[reuse]]
+            q_e = e[np.maximum(same, 0)].copy()
+            w = where[fresh]
+            span = np.linalg.norm(inside[fresh] - w, axis=1, keepdims=True)
+            w = w + (inside[fresh] - w) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
+            q[fresh] = _nudge(w, tri_ids[fresh], np.ones(len(w), bool), v, tris_all, face_ends,
+                              caster) + n_q[fresh] * caster.offset
             q_found = []
-            q_e = gathered(q, n_q, gen, None, q_found)
+            q_e[fresh] = gathered(q[fresh], n_q[fresh], gen, None, q_found)
+            q_touch = corners.Touch.join(q_found, channels)
+            q_touch.point = fresh[q_touch.point]
+            q_touch = corners.Touch.join([q_touch, touches.of_points(same[reuse], reuse)], channels)
             if count:
                 report.edge_points["partners"] += len(q)
-            return (q_e, *face_values(tri_ids), q, n_q, corners.Touch.join(q_found, channels))
+                report.edge_points["reused"] = report.edge_points.get("reused", 0) + len(reuse)
+            return (q_e, *face_values(tri_ids), q, n_q, q_touch)
 
         if count:
             report.edge_points["points"] += len(np.unique(touches.point))

@@ -63,6 +63,20 @@ class Touch:
                        ("point", "element", "side", "weight", "where", "inside", "radiosity", "share")))
 
 
+    def of_points(self, points: np.ndarray, as_points: np.ndarray) -> "Touch":
+        """The records of points (K,) (repeats allowed), relabelled as_points (K,)."""
+        order = np.argsort(self.point, kind="stable")
+        start = np.searchsorted(self.point[order], points)
+        stop = np.searchsorted(self.point[order], points, side="right")
+        counts = stop - start
+        rec = order[np.repeat(stop - counts.cumsum(), counts) + np.arange(counts.sum())] if counts.sum() else \
+            np.zeros(0, np.int64)
+        out = Touch(*(getattr(self, k)[rec] for k in ("point", "element", "side", "weight", "where", "inside",
+                                                      "radiosity", "share")))
+        out.point = np.repeat(as_points, counts)
+        return out
+
+
 def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     """(N,3) points of triangles tri (N,3,3) nearest p (N,3): the projection, with its barycentrics
     clamped into the triangle (exact inside and beside an edge, which is all a touch needs)."""

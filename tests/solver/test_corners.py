@@ -119,3 +119,30 @@ def test_cornell_room_edges_against_cycles():
         return float(np.linalg.norm(ours[m] - truth[m]) / np.linalg.norm(truth[m]))
 
     assert rel(ok & edge) < 0.03, (rel(ok & edge), rel(ok & ~edge))
+
+
+def test_a_partner_at_a_gathered_point_reuses_it():
+    """A partner placed where a bake point of the same triangle side already is (a wall's own
+    corner at a floor's corner) takes that point (exact bookkeeping): within 1e-4 of the diagonal
+    on the same triangle and facing the same way, and not otherwise; its touch records are the
+    point's, relabelled, once per partner that reuses it."""
+    from solver.bake import _same_points
+
+    pos = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    tri = np.array([4, 4, 7])
+    up = np.array([0.0, 0.0, 1.0])
+    nrm = np.tile(up, (3, 1))
+    where = np.array([[2e-5, 0, 0], [1.0, 3e-4, 0], [1.0, 0, 0], [0, 1.0, 1e-5], [0, 1.0, 0], [0, 0, 0]])
+    tri_q = np.array([4, 4, 5, 7, 7, 4])
+    nrm_q = np.array([up, up, up, up, -up, up])
+    same = _same_points(where, tri_q, nrm_q, pos, tri, nrm, diagonal=1.0)
+    # near, too far, other triangle, near, other side, exact
+    np.testing.assert_array_equal(same, [0, -1, -1, 2, -1, 0])
+
+    z = np.zeros
+    t = Touch(np.array([2, 0, 2]), np.array([10, 11, 12]), z(3, np.int64), np.array([0.1, 0.2, 0.3]),
+              z((3, 3)), z((3, 3)), z((3, 1)), z(3))
+    got = t.of_points(np.array([2, 1, 0, 2]), np.array([5, 6, 7, 8]))
+    np.testing.assert_array_equal(got.point, [5, 5, 7, 8, 8])
+    np.testing.assert_array_equal(got.element, [10, 12, 11, 10, 12])
+    np.testing.assert_allclose(got.weight, [0.1, 0.3, 0.2, 0.1, 0.3])
