@@ -203,7 +203,10 @@ def _prepare(context, props) -> BakeJob:
                          emission=ex.emission, lights=light_list, environment=environment,
                          detectors=cameras, triangle_face=ex.triangle_face)
     points = solver.BakePoints(positions=ex.positions, normals=ex.normals, triangles=ex.point_triangles)
-    settings = solver.Settings(use_importance=use_importance, gather_unseen=bool(props.gather_unseen),
+    # lightmaps place their gather points adaptively where values change, which element values do
+    # in steps at every element edge: texture bakes gather everywhere
+    gather_unseen = bool(props.gather_unseen) or texture
+    settings = solver.Settings(use_importance=use_importance, gather_unseen=gather_unseen,
                                error_threshold=float(props.error_threshold),
                                max_elements=int(props.max_elements),
                                max_links=int(props.max_links), time_limit=float(props.time_limit))
@@ -213,7 +216,7 @@ def _prepare(context, props) -> BakeJob:
         "objects": [t.object_name for t in ex.targets], "points": int(len(ex.positions)),
         "triangles": int(len(ex.triangles)), "lights": len(light_list), "cameras": len(cameras),
         "use_importance": use_importance,
-        "gather_unseen": bool(props.gather_unseen),
+        "gather_unseen": gather_unseen,
     }
     plan = None
     if texture:

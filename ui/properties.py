@@ -55,7 +55,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
     gather_unseen: BoolProperty(
         name="Gather Unseen", default=False,
         description="With importance: also run the final gather where no camera looks (slower); off: "
-                    "those points keep the solver's element values")
+                    "those points keep the solver's element values. Texture bakes always gather everywhere")
     camera_source: EnumProperty(
         name="Views",
         items=[("SCENE", "Scene Camera", "The scene's active camera"),

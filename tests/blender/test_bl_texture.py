@@ -273,6 +273,25 @@ def test_cli_texture_flags_write_files(fresh, mod, tmp_path, capsys):
     assert handler(["--target", "texture", "--margin", "99"]) == 1
 
 
+def test_texture_bakes_gather_where_no_camera_looks(fresh):
+    """A camera sees only part of the floor, importance on: a texture bake still gathers every
+    texel (its lightmap nodes go where gathered values change, and element values change in
+    steps at every element edge), and its report says so."""
+    floor, lamp = lamp_over_floor(n=2, uv=True)
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    bpy.context.scene.collection.objects.link(cam)
+    cam.location = (0.5, 0.5, 0.6)  # straight down at one corner of the floor
+    bpy.context.scene.camera = cam
+    bpy.context.view_layer.update()
+    select_only(floor)
+    configure(target="TEXTURE", quantity="LIGHTING", texture_size=16, texture_margin=2, use_importance=True,
+              gather_unseen=False)
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    summary = json.loads(bpy.context.scene.radiosity.last_report)
+    assert summary["use_importance"] and summary["gather_unseen"]
+    assert not any("no camera sees" in str(x) for x in summary["skipped"]), summary["skipped"]
+
+
 SLOW = pytest.mark.skipif(
     not os.environ.get("RADIOSITY_SLOW_TESTS"),
     reason="slow (seven 256^2 lightmaps: ~70k gathered points and their partners at edges plus the solve, ~6 min "
