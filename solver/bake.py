@@ -699,7 +699,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     pos, nrm, tri = pos_in[first], nrm_in[first], tri_in[first]
     k = to_kept[np.clip(tri, 0, len(to_kept) - 1)]
     k = np.where(tri >= 0, k, -1)
-    # importance of the leaf under each point decides whether it is gathered
+    # a point is gathered unless its face side has zero importance or (importance on) no camera looks at it
     leaf_patch = np.full(len(pos), -1)
     side_of = np.zeros(len(pos), dtype=np.int64)
     psi_zero = np.zeros(len(pos), dtype=bool)
@@ -781,7 +781,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
             q_touch = corners.Touch.join([q_touch, touches.of_points(same[reuse], reuse)], channels)
             if count:
                 report.edge_points["partners"] += len(q)
-                report.edge_points["reused"] = report.edge_points.get("reused", 0) + len(reuse)
+                report.edge_points["reused"] += len(reuse)
             return (q_e, *face_values(tri_ids), q, n_q, q_touch)
 
         if count:

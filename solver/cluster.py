@@ -158,7 +158,7 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
             break
         # sort members of each splitting range along its longest bounding-box axis
         seg = np.repeat(np.arange(len(lo_b)), hi_b - lo_b)
-        pos = _ranges(lo_b, hi_b)
+        pos = ranges(lo_b, hi_b)
         c = pcentre[order[pos]]
         mn = np.full((len(lo_b), 3), np.inf)
         mx = np.full((len(lo_b), 3), -np.inf)
@@ -191,7 +191,7 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
     top_ends = end[top_all]
     lo, hi, child_a, child_b = lo[keep], hi[keep], child_a[keep], child_b[keep]
     # membership COO and per-cluster geometry
-    member_pos = _ranges(lo, hi)
+    member_pos = ranges(lo, hi)
     cluster_of = np.repeat(np.arange(len(lo)), hi - lo)
     member_of = order[member_pos]
     area = np.bincount(cluster_of, weights=parea[member_of], minlength=len(lo))
@@ -217,7 +217,7 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
                     cum_area, member_of, cluster_of)
 
 
-def _ranges(lo, hi):
+def ranges(lo, hi):
     """Concatenation of arange(lo[k], hi[k]) for all k, vectorised."""
     counts = hi - lo
     total = int(counts.sum())

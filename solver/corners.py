@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cluster import ranges
 from .hierarchy import barycentric
 
 TOUCH = 1e-4  # of the scene diagonal: a source this close to a point touches it
@@ -68,12 +69,10 @@ class Touch:
         order = np.argsort(self.point, kind="stable")
         start = np.searchsorted(self.point[order], points)
         stop = np.searchsorted(self.point[order], points, side="right")
-        counts = stop - start
-        rec = order[np.repeat(stop - counts.cumsum(), counts) + np.arange(counts.sum())] if counts.sum() else \
-            np.zeros(0, np.int64)
+        rec = order[ranges(start, stop)]
         out = Touch(*(getattr(self, k)[rec] for k in ("point", "element", "side", "weight", "where", "inside",
                                                       "radiosity", "share")))
-        out.point = np.repeat(as_points, counts)
+        out.point = np.repeat(as_points, stop - start)
         return out
 
 

@@ -20,7 +20,7 @@ class RunReport:
         # input triangles cut along the outlines of geometry touching them (solver/contact.py)
         self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
         # bake points at concave edges solved with a partner on each face they touch (solver/corners.py)
-        self.edge_points = {"points": 0, "partners": 0}
+        self.edge_points = {"points": 0, "partners": 0, "reused": 0}
         self.link_budget = {"max_links": 0, "first_links": 0, "first_links_capped": False}
         self.estimate = None  # the final estimate at the bake points (solver.estimate)
 
