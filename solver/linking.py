@@ -232,6 +232,28 @@ def _as_ends(x):
     return np.where(x < 0, x, x // 2), np.where(x < 0, 0, x % 2).astype(np.int8)
 
 
+def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, split_partial: bool, reporter=None):
+    """Pairs with a cluster end, in chunks (a round holds millions, and 16 shadow rays per
+    pair made the temporaries, not the links, the bake's peak memory): admissible pairs are
+    linked, and partly visible ones too unless ``split_partial``. Returns (links, indices of
+    the pairs to split)."""
+    parts, split = [], []
+    for s in range(0, len(ea), PAIR_CHUNK):
+        sl = slice(s, s + PAIR_CHUNK)
+        _, _, excluded, admissible, _ = approximate(h, cl, ea[sl], sa[sl], eb[sl], sb[sl])
+        ok = s + np.flatnonzero(~excluded & admissible)
+        split.append(s + np.flatnonzero(~excluded & ~admissible))
+        if len(ok):
+            hidden = [] if split_partial else None
+            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng, hidden))
+            if hidden:
+                split.append(ok[hidden[0]])
+        if reporter is not None:
+            reporter.check()
+    split = np.sort(np.concatenate(split)) if split else np.zeros(0, np.int64)
+    return concat(parts), split
+
+
 def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None,
                   max_links: int | None = None) -> tuple[Links, bool]:
     """Links from the top of the cluster tree down to pairs the cluster formula can hold.
@@ -271,20 +293,13 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
             made += len(parts[-1])
         m = np.flatnonzero(~el)
         ea, sa, eb, sb, pa, pb = ea[m], sa[m], eb[m], sb[m], pa[m], pb[m]
-        g0, rel, excluded, admissible, _ = approximate(h, cl, ea, sa, eb, sb)
-        ok = np.flatnonzero(~excluded & admissible)
-        hidden = []
-        if len(ok):
-            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng,
-                                            None if full else hidden))
-            made += len(parts[-1])
-        split = np.flatnonzero(~excluded & ~admissible)
-        if hidden:
-            split = np.concatenate([split, ok[hidden[0]]])
+        linked, split = _link_or_split(h, cl, ea, sa, eb, sb, caster, rng, not full, reporter)
+        parts.append(linked)
+        made += len(linked)
         # each split pair becomes two or more: past the budget, link them as they are
         full = full or (max_links is not None and made + 2 * len(split) > max_links)
         if full and len(split):
-            parts.append(_evaluate_clusters(h, cl, ea[split], eb[split], sa[split], sb[split], caster, rng))
+            parts.append(evaluate(h, cl, ea[split], eb[split], sa[split], sb[split], caster, rng, reporter))
             made += len(parts[-1])
             split = split[:0]
         pa, pb, ea, eb = pa[split], pb[split], ea[split], eb[split]
