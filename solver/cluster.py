@@ -302,28 +302,31 @@ def _reach(offset, m, n_other, r_other, t_other):
     return np.einsum("nc,nc->n", offset, m) + t_other * np.abs(c) + r_other * np.sqrt(np.maximum(1 - c * c, 0))
 
 
-def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng):
-    """(N, count, 3) area-uniform points on link ends (on a random member patch of a cluster)
-    and (N, count, 3) the side-facing normals there."""
+def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count: int, rng, strata=None):
+    """(N, m, 3) area-uniform points on link ends (on a random member patch of a cluster)
+    and (N, m, 3) the side-facing normals there: one per stratum of ``count`` along a
+    cluster's members, for the strata given (m of them; default all)."""
     cum = cl.cum_area
+    strata = np.arange(count) if strata is None else np.asarray(strata)
+    m = len(strata)
 
     is_c = e < 0
     c = np.where(is_c, -1 - e, 0)
     n = len(e)
-    tri_id = np.repeat(np.where(is_c, 0, e), count)
-    side = np.repeat(s, count).astype(np.int64)
+    tri_id = np.repeat(np.where(is_c, 0, e), m)
+    side = np.repeat(s, m).astype(np.int64)
     if is_c.any():
         lo_a = cum[cl.lo[c]]
         hi_a = cum[cl.hi[c]]
         # stratified along the tree order, which is spatially coherent
-        strata = (np.arange(count) + rng.random((n, count))) / count
+        strata = (strata + rng.random((n, m))) / count
         u = lo_a[:, None] + strata * (hi_a - lo_a)[:, None]
         k = np.clip(np.searchsorted(cum, u.ravel(), side="right") - 1, 0, len(cl.order) - 1)
         # zero-weight members are never chosen: keep each sample inside its cluster's range
-        k = np.clip(k, np.repeat(cl.lo[c], count), np.repeat(cl.hi[c] - 1, count))
-        member = np.repeat(is_c, count)
+        k = np.clip(k, np.repeat(cl.lo[c], m), np.repeat(cl.hi[c] - 1, m))
+        member = np.repeat(is_c, m)
         tri_id = np.where(member, cl.order[k] // 2, tri_id)
         side = np.where(member, cl.order[k] % 2, side)
-    pts = sample_triangles(h.tri[tri_id][:, None].reshape(-1, 3, 3), 1, rng).reshape(n, count, 3)
-    nrm = (h.normal[tri_id] * (1.0 - 2.0 * side)[:, None]).reshape(n, count, 3)
+    pts = sample_triangles(h.tri[tri_id][:, None].reshape(-1, 3, 3), 1, rng).reshape(n, m, 3)
+    nrm = (h.normal[tri_id] * (1.0 - 2.0 * side)[:, None]).reshape(n, m, 3)
     return pts, nrm
