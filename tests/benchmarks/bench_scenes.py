@@ -361,9 +361,20 @@ def courtyard() -> BenchScene:
                 (0.6, 0.3, 0.25))
     d = np.array([-0.5, 0.35, -0.75])
     sun = SunLight(direction=d / np.linalg.norm(d), strength=np.array([3.0, 2.85, 2.6]), angle=math.radians(1.0))
+
+    def off_rim_corners(pos):
+        # the walls' four top corners: there one wall's top edge starts its sun shadow on the
+        # other, so the value depends on the direction of approach (lit along the face's
+        # diagonal, dark along the rim). Cycles itself bakes the two sunlit ones differently:
+        # lit at (0, 0, H), dark at (L, L, H), which was 96 % of the in-view error
+        corner = np.isclose(pos[:, 2], H) & np.isin(pos[:, 0], (0.0, L)) & np.isin(pos[:, 1], (0.0, L))
+        return ~corner
+
     return BenchScene("courtyard", "Open courtyard, sun + uniform sky", [ground, walls, block],
                       make_camera((0.6, 0.6, 4.5), (5.0, 5.5, 0.5), lens=18.0), lights=[sun],
-                      environment=np.array([0.25, 0.32, 0.45]), notes="sun 3 W/m^2, angle 1 deg; sky radiance (0.25, 0.32, 0.45)")
+                      environment=np.array([0.25, 0.32, 0.45]), score=off_rim_corners,
+                      notes="sun 3 W/m^2, angle 1 deg; sky radiance (0.25, 0.32, 0.45); the walls' 4 top "
+                            "corners left out (a shadow starts there: the limit depends on the direction)")
 
 
 def two_rooms() -> BenchScene:
