@@ -568,7 +568,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             grew = work / max(work_before, 1)
             work_before = work
             # the change estimate means something only after a round that refined enough
-            if (rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold) or rnd == MAX_ROUNDS:
+            if rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold:
+                break
+            if rnd == MAX_ROUNDS:
+                report.stop_reason = "round limit reached"
                 break
             if settings.time_limit and time.perf_counter() - t0 > settings.time_limit:
                 report.stop_reason = "time limit"

@@ -575,6 +575,20 @@ def test_element_budget_stops_refinement_and_says_so():
     assert np.all(np.isfinite(r.combined)) and r.combined[:, 0].min() > 0
 
 
+def test_the_round_limit_is_its_own_stop_reason(monkeypatch):
+    """Refinement that runs out of rounds before its estimate meets the threshold must not
+    report "error threshold reached" (it did). The limit is lowered to 2 rounds so that a
+    threshold of 1e-9 cannot be met in them."""
+    import sys
+
+    monkeypatch.setattr(sys.modules["solver.bake"], "MAX_ROUNDS", 2)
+    s = lit_room(n=1).scene()
+    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=1e-9))
+    assert len(r.report["iterations"]) == 3
+    assert r.report["stop_reason"] == "round limit reached"
+    assert r.report["iterations"][-1]["estimated_error"] > 1e-9
+
+
 def test_budget_below_the_input_faces_still_bakes():
     """A budget smaller than the input face count: no refinement at all, a valid bake, the report says so."""
     s = lit_room(n=4).scene()
