@@ -20,6 +20,7 @@ from .hierarchy import QUAD_BARY, Hierarchy, children_of, sample_triangles
 PAIR_CHUNK = 1 << 15
 VIS_RAYS = 4
 PRETEST_STRATA = np.array([1, 5, 10, 14])  # of the CLUSTER_RAYS strata: cast first for first links
+_PRETEST_REST = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
 MAX_DEPTH = 6  # levels below an input triangle (edges 1/64 of its own)
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
@@ -186,13 +187,14 @@ def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, s
     return ok.reshape(len(i), -1).mean(axis=1)
 
 
-def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None):
+def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None, approx=None):
     """Links with a cluster end: the cluster formula, shadow rays between random members.
 
     With `partial_out` (a list), partly visible pairs are not linked: their indices into the
     input go to the list instead, for the caller to split (first links must not leak).
+    `approx`: approximate()'s result for these pairs, when the caller has it already.
     """
-    g0, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj)
+    g0, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj) if approx is None else approx
     live = np.flatnonzero(~excluded)
     i, j, si, sj, g0, rel, blind = i[live], j[live], si[live], sj[live], g0[live], rel[live], blind[live]
     if partial_out is None:
@@ -203,9 +205,8 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
         # rooms were split)
         vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, PRETEST_STRATA)
         rest = np.flatnonzero((vis == 0) | (vis == 1))
-        others = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
-        more = _cluster_visibility(h, cl, i[rest], si[rest], j[rest], sj[rest], caster, rng, others)
-        vis[rest] = (len(PRETEST_STRATA) * vis[rest] + len(others) * more) / CLUSTER_RAYS
+        more = _cluster_visibility(h, cl, i[rest], si[rest], j[rest], sj[rest], caster, rng, _PRETEST_REST)
+        vis[rest] = (len(PRETEST_STRATA) * vis[rest] + len(_PRETEST_REST) * more) / CLUSTER_RAYS
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
     # members hidden from the other end would still get their area's share of the flux
@@ -257,12 +258,15 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
     parts, split = [], []
     for s in range(0, len(ea), PAIR_CHUNK):
         sl = slice(s, s + PAIR_CHUNK)
-        _, _, excluded, admissible, _ = approximate(h, cl, ea[sl], sa[sl], eb[sl], sb[sl])
-        ok = s + np.flatnonzero(~excluded & admissible)
+        approx = approximate(h, cl, ea[sl], sa[sl], eb[sl], sb[sl])
+        excluded, admissible = approx[2], approx[3]
+        ok_local = np.flatnonzero(~excluded & admissible)
+        ok = s + ok_local
         split.append(s + np.flatnonzero(~excluded & ~admissible))
         if len(ok):
             hidden = [] if split_partial else None
-            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng, hidden))
+            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng, hidden,
+                                            tuple(x[ok_local] for x in approx)))
             if hidden:
                 split.append(ok[hidden[0]])
         if reporter is not None:
