@@ -16,7 +16,7 @@ from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .cluster import Clusters, build_clusters, patch_groups
-from .linking import initial_links, link_budget, link_errors, refine
+from .linking import initial_links, link_budget, link_errors, new_elements, refine, split_plan
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_importance, solve_radiosity
@@ -511,6 +511,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         work_before = 0
         budget_hit = False
         links_full = False
+        cut = False
         for rnd in range(MAX_ROUNDS + 1):
             t = Transport(h, links, clusters)
             leaves = t.leaves
@@ -568,7 +569,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             grew = work / max(work_before, 1)
             work_before = work
             # the change estimate means something only after a round that refined enough
-            if rnd > 0 and grew >= MIN_GROWTH and est <= settings.error_threshold:
+            # (or after one a budget cut short: at 48.6k triangles the element budget held
+            # rounds below that growth, and ten more rounds met the threshold in 70 % of the bake)
+            if rnd > 0 and (grew >= MIN_GROWTH or cut) and est <= settings.error_threshold:
                 break
             if rnd == MAX_ROUNDS:
                 report.stop_reason = "round limit reached"
@@ -585,23 +588,26 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             eps = top if eps is None else min(eps / 4, top)
             chosen = np.flatnonzero((err > eps) & (err > 0))
             room = int(settings.max_elements) - len(h)
+            cut = False  # did a budget trim this round's refinement?
             if room < 4:
                 budget_hit = True
                 break
             chosen = chosen[np.argsort(-err[chosen])]
-            big = np.concatenate([links.i[chosen], links.j[chosen]])  # upper bound on elements split
-            uniq, first = np.unique(big, return_index=True)
+            splits = new_elements(h, links, chosen, *split_plan(h, clusters, links, chosen, total_area))
+            grows = np.flatnonzero(splits >= 0)
+            uniq, first = np.unique(splits[grows], return_index=True)
             if 4 * len(uniq) > room:  # keep the worst links whose splits fit in the budget
                 rank = np.empty(len(uniq), dtype=np.int64)
                 rank[np.argsort(first)] = np.arange(len(uniq))
-                keep = rank[np.searchsorted(uniq, big)] < room // 4
-                chosen = chosen[keep[:len(chosen)] & keep[len(chosen):]]
-                budget_hit = True
+                fits = np.ones(len(chosen), dtype=bool)
+                fits[grows] = rank[np.searchsorted(uniq, splits[grows])] < room // 4
+                chosen = chosen[fits]
+                budget_hit = cut = True
             # a split replaces a link by up to four: keep the worst that fit in the link budget
             link_room = (max_links - len(links)) // 3
             if len(chosen) > link_room:
                 chosen = chosen[:max(link_room, 0)]
-                links_full = True
+                links_full = cut = True
                 if len(chosen) == 0:
                     break
             new, keep, fresh = refine(h, clusters, links, chosen, caster, rng, total_area, rep)

@@ -352,15 +352,12 @@ def link_errors(links: Links, pi, pj, rho_node, psi_density, b_node):
     return links.dG * np.maximum(e_ij, e_ji)
 
 
-def refine(h: Hierarchy, cl: Clusters, links: Links, chosen: np.ndarray, caster, rng, total_area,
-           reporter=None):
-    """Replace the chosen links by links to the children of one of their ends.
+def split_plan(h: Hierarchy, cl: Clusters, links: Links, chosen: np.ndarray, total_area):
+    """Which end of each chosen link refinement opens: (can (len(chosen),) bool, split_i bool).
 
-    Returns (new Links, kept mask over the old links, ids of newly split elements).
-    Links whose ends cannot be split (elements at the minimum size) stay as they are.
+    Links whose ends cannot be split (elements at the minimum size) have can = False.
     """
     i, j = links.i[chosen], links.j[chosen]
-    si, sj = links.si[chosen], links.sj[chosen]
     el = (i >= 0) & (j >= 0)
     ie, je = np.maximum(i, 0), np.maximum(j, 0)
     splittable_i = (i >= 0) & (h.area[ie] > MIN_RELATIVE_AREA * total_area) & (h.level[ie] < MAX_DEPTH)
@@ -378,7 +375,29 @@ def refine(h: Hierarchy, cl: Clusters, links: Links, chosen: np.ndarray, caster,
     split_i_cl = np.where(i < 0, (size_i >= size_j) | j_locked, splittable_i & (size_i > size_j))
     split_i = np.where(el, split_i_el, split_i_cl)
     can = np.where(split_i, (i < 0) | splittable_i, (j < 0) | splittable_j)
-    chosen, i, j, si, sj, split_i = (x[can] for x in (chosen, i, j, si, sj, split_i))
+    return can, split_i
+
+
+def new_elements(h: Hierarchy, links: Links, chosen: np.ndarray, can, split_i) -> np.ndarray:
+    """(len(chosen),) the leaf each chosen link's refinement would give children, -1 for none
+    (a cluster end, an element split before, or a link that cannot be refined)."""
+    opened = np.where(split_i, links.i[chosen], links.j[chosen])
+    fresh = can & (opened >= 0)
+    fresh[fresh] = h.child[opened[fresh]] < 0
+    return np.where(fresh, opened, -1)
+
+
+def refine(h: Hierarchy, cl: Clusters, links: Links, chosen: np.ndarray, caster, rng, total_area,
+           reporter=None):
+    """Replace the chosen links by links to the children of one of their ends (split_plan).
+
+    Returns (new Links, kept mask over the old links, ids of newly split elements).
+    Links whose ends cannot be split (elements at the minimum size) stay as they are.
+    """
+    can, split_i = split_plan(h, cl, links, chosen, total_area)
+    chosen, split_i = chosen[can], split_i[can]
+    i, j = links.i[chosen], links.j[chosen]
+    si, sj = links.si[chosen], links.sj[chosen]
     keep = np.ones(len(links), dtype=bool)
     keep[chosen] = False
     opened = np.where(split_i, i, j)

@@ -66,12 +66,11 @@ def test_blocker_hides_half_the_emitter():
 def test_error_falls_with_the_threshold():
     """A box (rho = 0.9) lit by a lamp under its ceiling: the baked values' error against a fine
     bake (eps 0.003, 40k elements), averaged over three seeds, falls as epsilon falls. Measured
-    2026-12-18 (AVX2 EPYC): 0.135 % at 0.1, 0.080 % at 0.02, 0.079 % at 0.01, the last two on
-    the final gather's own noise floor; one seed alone does not order them (seed 1: 0.106, 0.073,
-    0.084 %; on the machine of 2026-12-13 seed 0 gave 0.152, 0.065, 0.064 %, here before close
-    pairs got 16-point quadrature 0.154, 0.102, 0.061 %). Bars: the middle bake at most 0.75 of
-    the coarse one's error, and the finest not above the middle one by more than 5 % (the
-    floor's noise)."""
+    2026-12-18 15:25 UTC (AVX2 EPYC, the reference now filling its budget: 39 998 elements
+    where the old count of a round's splits stopped it at 33 046): 0.220 % at 0.1, 0.160 % at
+    0.02, 0.090 % at 0.01 (0.206, 0.145, 0.085 % before); one seed alone does not order them
+    (earlier, seed 1: 0.106, 0.073, 0.084 %). Bars: the middle bake at most 0.75 of the coarse
+    one's error, and the finest not above the middle one by more than 5 % (the noise)."""
     b = Builder().box((0, 0, 0), (1, 1, 1), n=3, rho=(0.9, 0.9, 0.9))
     b.grid((0.3, 0.3, 0.999), (0, 0.4, 0), (0.4, 0, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
     s = b.scene()

@@ -575,6 +575,22 @@ def test_element_budget_stops_refinement_and_says_so():
     assert np.all(np.isfinite(r.combined)) and r.combined[:, 0].min() > 0
 
 
+def test_the_element_budget_is_used_and_named_only_when_reached():
+    """Refinement counts the elements a round's splits really make (a split opens one end of
+    each chosen link, and an element split before makes none): a bake stopped by the budget has
+    used it, and one whose threshold is met first says that. The count before, both ends of
+    every chosen link, stopped this room at 1230 of 3000 elements and still named the budget.
+    Bars: at least 95 % of the budget used (a round's last splits may not fit in it)."""
+    s = lit_room(n=4).scene()
+    pts = centroid_points(s)
+    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.05, max_elements=3000))
+    assert full.report["stop_reason"] == "element budget reached"
+    assert 0.95 * 3000 <= full.report["totals"]["elements"] <= 3000
+    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.2, max_elements=3000))
+    assert loose.report["stop_reason"] == "error threshold reached"
+    assert loose.report["totals"]["elements"] < 3000
+
+
 def test_the_round_limit_is_its_own_stop_reason(monkeypatch):
     """Refinement that runs out of rounds before its estimate meets the threshold must not
     report "error threshold reached" (it did). The limit is lowered to 2 rounds so that a
