@@ -32,6 +32,7 @@ VIS_RAYS = 16  # per cluster link, stratified over the members (finds hidden mem
 FLAT_CONE = 1e-6  # radians: members this parallel count as one facing
 _MIN_COS = 0.05  # relative cosine errors are measured against at least this
 ENCLOSURE_RAYS = 8  # per patch, to find which patches see each other
+SLIT = 0.25  # back-side hits nearer than this share of a patch's size trap it
 GROUPS = 16  # visibility components kept apart in the cluster tree (the rest share two groups)
 
 
@@ -52,6 +53,7 @@ class Clusters:
     cum_area: np.ndarray  # (P + 1,) running patch area along `order` (area-weighted sampling)
     member_of: np.ndarray  # COO (root patch, cluster) over every membership
     cluster_of: np.ndarray
+    trapped: np.ndarray | None = None  # (C,) members trapped under something (patch_groups)
 
     def __len__(self):
         return len(self.lo)
@@ -76,6 +78,11 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
     largest by area get a group each; the rest share two, split by whether a patch sees
     mostly back sides (inside closed solids), so a scene of many small closed objects
     does not make many top clusters.
+
+    Inside each of the largest spaces, patches trapped under something (most of their rays
+    end on back sides nearer than SLIT x their size: the ceiling right over a lamp 1 cm under
+    it) get a group of their own, so no cluster mixes their trapped light with the room's.
+    Group ids: 2 x rank + trapped for the largest spaces, 2 GROUPS + enclosed for the rest.
     """
     from .lights import cosine_directions
 
@@ -88,7 +95,7 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
         * np.array([1.0 / rays, 1.0])
     dirs = cosine_directions(uv, nrm).reshape(-1, 3)
     start = sample_triangles(h.tri[tri], 1, rng)[:, 0]
-    hit, _, _, _ = caster.first_hit(np.repeat(start + nrm * caster.offset, rays, 0), dirs)
+    hit, dist, _, _ = caster.first_hit(np.repeat(start + nrm * caster.offset, rays, 0), dirs)
     back = (hit >= 0) & (np.einsum("nc,nc->n", dirs, h.normal[np.maximum(hit, 0)]) > 0)
     world = 2 * n  # one node for the environment: what escapes sees it
     seen = np.where(hit >= 0, 2 * hit + back, world)
@@ -98,7 +105,11 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
     rank = np.empty(len(roots), dtype=np.int64)
     rank[np.argsort(-area, kind="stable")] = np.arange(len(roots))
     enclosed = back.reshape(-1, rays).mean(axis=1) > 0.5
-    return np.where(rank[comp] < GROUPS, rank[comp], GROUPS + enclosed)
+    # a patch whose rays mostly end close by on back sides is trapped under something (the
+    # ceiling right over a lamp 1 cm under it): a group apart from the rest of its space
+    near = dist < SLIT * np.repeat(h.size[tri], rays)
+    trapped = (back & near).reshape(-1, rays).mean(axis=1) >= 0.5
+    return np.where(rank[comp] < GROUPS, 2 * rank[comp] + trapped, 2 * GROUPS + enclosed)
 
 
 def _components(n: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -213,8 +224,12 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
     np.maximum.at(thickness, cluster_of, depth)
     cum_area = np.concatenate([[0.0], np.cumsum(parea[order])])
     # top ends that are single patches (a bin with one member) stay as patches
+    trapped = np.zeros(len(lo), dtype=bool)
+    if groups is not None:
+        g = groups[order[lo]]
+        trapped = (g % 2 == 1) & (g < 2 * GROUPS)
     return Clusters(order, lo, hi, child_a, child_b, top_ends, centre, radius, area, normal, cone, thickness,
-                    cum_area, member_of, cluster_of)
+                    cum_area, member_of, cluster_of, trapped)
 
 
 def ranges(lo, hi):

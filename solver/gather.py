@@ -87,6 +87,8 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
         unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | dark[c]
         far = (cl.radius[c] < NEAR_CLUSTER * r) & (theta_p + beta < np.pi / 2) & \
             (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen
+        if cl.trapped is not None:  # mostly hidden and bright: 4 rays would make it noise
+            far &= ~cl.trapped[c]
         fi = np.flatnonzero(far)
         if len(fi):
             # a far cluster is one source, estimated without its centre: member points drawn by

@@ -136,18 +136,14 @@ def test_components_of_a_graph():
     np.testing.assert_array_equal(label, [0, 0, 0, 0, 4, 4, 4, 7])
 
 
-@pytest.mark.xfail(strict=True, reason="known leak, not mended: docs/benchmarks.md Notes, "
-                   "'The white room depends on the seed'")
 def test_the_slit_over_a_lamp_under_a_ceiling_is_kept_apart():
     """A lamp 1 cm under a ceiling lights the patch right above it, and the light is trapped
     between the two: that patch's rays nearly all hit the lamp's back. A few rays graze out
-    through the slit, and on some seeds they join it to the room's group. Clusters then mix
-    the hot patch with the rest of the ceiling and let its light out: the white room bench
-    scene came out +11.7 % in view at seeds 1 and 2, 1.3 % at seed 0.
-    The grouping should keep such a patch apart on every seed (checked over ten). Splitting
-    off patches that see mostly back sides did that, but it also split an ordinary room's
-    patch in the test above, and two_rooms / furnished got worse in view (0.65-0.70 -> 0.98-1.13 %,
-    0.34 -> 0.47 %). So not yet: strict xfail until the grouping is mended."""
+    through the slit, and on some seeds they used to join it to the room's group. Clusters
+    then mixed the hot patch with the rest of the ceiling and let its light out: the white
+    room bench scene came out +11.7 % in view at seeds 1 and 2, 1.3 % at seed 0. Such a patch
+    now gets a group apart from the rest of its space, on every seed (checked over ten; the
+    code before failed at seed 0), and the rest of the ceiling stays one group."""
     b = Builder().box((0, 0, 0), (2, 2, 1.5), n=5, rho=(0.97, 0.97, 0.97))
     b.grid((0.8, 0.8, 1.49), (0, 0.4, 0), (0.4, 0, 0), rho=(0, 0, 0), emit=(8.0, 8.0, 8.0))
     s = b.scene()
