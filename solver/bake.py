@@ -593,7 +593,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 budget_hit = True
                 break
             chosen = chosen[np.argsort(-err[chosen])]
-            splits = new_elements(h, links, chosen, *split_plan(h, clusters, links, chosen, total_area))
+            can, split_i = split_plan(h, clusters, links, chosen, total_area)
+            splits = new_elements(h, links, chosen, can, split_i)
             grows = np.flatnonzero(splits >= 0)
             uniq, first = np.unique(splits[grows], return_index=True)
             if 4 * len(uniq) > room:  # keep the worst links whose splits fit in the budget
@@ -601,16 +602,16 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 rank[np.argsort(first)] = np.arange(len(uniq))
                 fits = np.ones(len(chosen), dtype=bool)
                 fits[grows] = rank[np.searchsorted(uniq, splits[grows])] < room // 4
-                chosen = chosen[fits]
+                chosen, can, split_i = chosen[fits], can[fits], split_i[fits]
                 budget_hit = cut = True
             # a split replaces a link by up to four: keep the worst that fit in the link budget
             link_room = (max_links - len(links)) // 3
             if len(chosen) > link_room:
-                chosen = chosen[:max(link_room, 0)]
+                chosen, can, split_i = (x[:max(link_room, 0)] for x in (chosen, can, split_i))
                 links_full = cut = True
                 if len(chosen) == 0:
                     break
-            new, keep, fresh = refine(h, clusters, links, chosen, caster, rng, total_area, rep)
+            new, keep, fresh = refine(h, clusters, links, chosen, caster, rng, total_area, rep, (can, split_i))
             if keep.all():
                 report.stop_reason = "converged at minimum element size"
                 break

@@ -53,7 +53,7 @@ class Clusters:
     cum_area: np.ndarray  # (P + 1,) running patch area along `order` (area-weighted sampling)
     member_of: np.ndarray  # COO (root patch, cluster) over every membership
     cluster_of: np.ndarray
-    trapped: np.ndarray | None = None  # (C,) members trapped under something (patch_groups)
+    trapped: np.ndarray  # (C,) members trapped under something (patch_groups)
 
     def __len__(self):
         return len(self.lo)
@@ -110,6 +110,11 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
     near = dist < SLIT * np.repeat(h.size[tri], rays)
     trapped = (back & near).reshape(-1, rays).mean(axis=1) >= 0.5
     return np.where(rank[comp] < GROUPS, 2 * rank[comp] + trapped, 2 * GROUPS + enclosed)
+
+
+def trapped_group(groups: np.ndarray) -> np.ndarray:
+    """Which of patch_groups' group ids hold trapped patches."""
+    return (groups % 2 == 1) & (groups < 2 * GROUPS)
 
 
 def _components(n: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -224,10 +229,7 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
     np.maximum.at(thickness, cluster_of, depth)
     cum_area = np.concatenate([[0.0], np.cumsum(parea[order])])
     # top ends that are single patches (a bin with one member) stay as patches
-    trapped = np.zeros(len(lo), dtype=bool)
-    if groups is not None:
-        g = groups[order[lo]]
-        trapped = (g % 2 == 1) & (g < 2 * GROUPS)
+    trapped = np.zeros(len(lo), dtype=bool) if groups is None else trapped_group(groups[order[lo]])
     return Clusters(order, lo, hi, child_a, child_b, top_ends, centre, radius, area, normal, cone, thickness,
                     cum_area, member_of, cluster_of, trapped)
 

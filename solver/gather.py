@@ -85,10 +85,9 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
         theta_c = np.arccos(np.clip(cos_c, -1, 1))
         # nothing of the cluster is in front of the point, or no member faces it
         unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | dark[c]
+        # a trapped cluster (the ceiling over a lamp under it) is mostly hidden: 4 rays are noise
         far = (cl.radius[c] < NEAR_CLUSTER * r) & (theta_p + beta < np.pi / 2) & \
-            (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen
-        if cl.trapped is not None:  # mostly hidden and bright: 4 rays would make it noise
-            far &= ~cl.trapped[c]
+            (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen & ~cl.trapped[c]
         fi = np.flatnonzero(far)
         if len(fi):
             # a far cluster is one source, estimated without its centre: member points drawn by

@@ -388,13 +388,14 @@ def new_elements(h: Hierarchy, links: Links, chosen: np.ndarray, can, split_i) -
 
 
 def refine(h: Hierarchy, cl: Clusters, links: Links, chosen: np.ndarray, caster, rng, total_area,
-           reporter=None):
-    """Replace the chosen links by links to the children of one of their ends (split_plan).
+           reporter=None, plan=None):
+    """Replace the chosen links by links to the children of one of their ends (split_plan;
+    ``plan``: its result for these links, when the caller has it already).
 
     Returns (new Links, kept mask over the old links, ids of newly split elements).
     Links whose ends cannot be split (elements at the minimum size) stay as they are.
     """
-    can, split_i = split_plan(h, cl, links, chosen, total_area)
+    can, split_i = split_plan(h, cl, links, chosen, total_area) if plan is None else plan
     chosen, split_i = chosen[can], split_i[can]
     i, j = links.i[chosen], links.j[chosen]
     si, sj = links.si[chosen], links.sj[chosen]
