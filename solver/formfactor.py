@@ -6,6 +6,8 @@ with R_k the vectors from x to the polygon's vertices and gamma_k the angle
 between R_k and R_k+1. The polygon is first clipped to the half-space in front
 of x, so the formula holds for polygons that cross the tangent plane, and it is
 exact at any distance (no 1/r^2 point approximation, which explodes at contact).
+Convex polygons that cross the plane are summed edge by edge without building the
+clipped polygon (_clipped_convex); the general clip is kept for the rest.
 """
 from __future__ import annotations
 
@@ -52,19 +54,73 @@ def _forward_fill(verts, valid):
     return np.take_along_axis(verts, filled[..., None], axis=1), any_valid
 
 
-def _contour(r: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """Lambert's sum for vertex vectors r (N, K, 3) seen from points with normals (N, 3)."""
-    rn = np.roll(r, -1, axis=1)
-    cx = r[..., 1] * rn[..., 2] - r[..., 2] * rn[..., 1]
-    cy = r[..., 2] * rn[..., 0] - r[..., 0] * rn[..., 2]
-    cz = r[..., 0] * rn[..., 1] - r[..., 1] * rn[..., 0]
+def _contour(x: np.ndarray, y: np.ndarray, z: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Lambert's sum for vertex vectors given per coordinate, (K, N) each, seen from points
+    with normals (N, 3). One (N,) pass per edge: reductions over the tiny vertex axis and
+    strided xyz triples cost numpy more than the arithmetic (this runs ~10^8 times a bake)."""
+    k_count = x.shape[0]
+    n = tuple(np.ascontiguousarray(normals[:, c]) for c in range(3))
+    total = np.zeros(x.shape[1])
+    for k in range(k_count):
+        m = (k + 1) % k_count
+        total += _edge_term(x[k], y[k], z[k], x[m], y[m], z[m], *n)
+    return np.minimum(np.abs(total) / (2 * np.pi), 1.0)
+
+
+def _edge_term(ax, ay, az, bx, by, bz, nx, ny, nz):
+    """gamma n . (a x b) / |a x b| for the contour edge a -> b."""
+    cx = ay * bz - az * by
+    cy = az * bx - ax * bz
+    cz = ax * by - ay * bx
     clen = np.sqrt(cx * cx + cy * cy + cz * cz)
-    dot = (r * rn).sum(axis=2)
-    gamma = np.arctan2(clen, dot)
-    proj = cx * normals[:, None, 0] + cy * normals[:, None, 1] + cz * normals[:, None, 2]
-    ok = clen > 1e-300
-    term = np.where(ok, gamma * proj / np.where(ok, clen, 1.0), 0.0)
-    return np.minimum(np.abs(term.sum(axis=1)) / (2 * np.pi), 1.0)
+    gamma = np.arctan2(clen, ax * bx + ay * by + az * bz)
+    # a zero cross product has a zero projection too: the term is 0, not 0/0
+    return gamma * (cx * nx + cy * ny + cz * nz) / np.maximum(clen, 1e-300)
+
+
+def _clipped_convex(x, y, z, height, normals):
+    """Lambert's sum over the part in front of the point of convex polygons given as (K, N)
+    vertex vectors with their heights over the tangent plane, edge by edge: an edge keeps its
+    part in front, and the segment from where the contour leaves the half-space to where it
+    comes back closes it. Returns (sums (N,), ok (N,), the crossings' least distance to the
+    point (N,)): rows with more than one exit are not convex, and are left to the general path."""
+    k_count, rows = x.shape
+    n = tuple(np.ascontiguousarray(normals[:, c]) for c in range(3))
+    inside = height >= 0
+    total = np.zeros(rows)
+    exit_p = np.zeros((3, rows))
+    entry_p = np.zeros((3, rows))
+    exits = np.zeros(rows, dtype=np.int8)
+    closest = np.full(rows, np.inf)  # of the crossings, to the point
+    for k in range(k_count):
+        m = (k + 1) % k_count
+        ia, ib = inside[k], inside[m]
+        cross = ia != ib
+        t = np.where(cross, height[k] / np.where(cross, height[k] - height[m], 1.0), 0.0)
+        a = (x[k], y[k], z[k])
+        b = (x[m], y[m], z[m])
+        mid = tuple(a[c] + t * (b[c] - a[c]) for c in range(3))
+        start = tuple(np.where(ia, a[c], mid[c]) for c in range(3))
+        end = tuple(np.where(ib, b[c], mid[c]) for c in range(3))
+        total += np.where(ia | ib, _edge_term(*start, *end, *n), 0.0)
+        leave, enter = ia & ~ib, ~ia & ib
+        for c in range(3):
+            exit_p[c] = np.where(leave, mid[c], exit_p[c])
+            entry_p[c] = np.where(enter, mid[c], entry_p[c])
+        exits += leave
+        closest = np.where(cross, np.minimum(closest, np.sqrt(mid[0] ** 2 + mid[1] ** 2 + mid[2] ** 2)), closest)
+    total += np.where(exits == 1, _edge_term(*exit_p, *entry_p, *n), 0.0)
+    return np.minimum(np.abs(total) / (2 * np.pi), 1.0), exits <= 1, closest
+
+
+def _per_coordinate(poly: np.ndarray, points: np.ndarray):
+    """(K, N) C-ordered arrays x, y, z of the vectors from the points (N, 3) to the vertices
+    (N, K, 3) (left to itself, numpy would lay the result out like the transposed input)."""
+    n, k, _ = poly.shape
+    out = np.empty((3, k, n))
+    for c in range(3):
+        np.subtract(poly[:, :, c].T, points[:, c], out=out[c])
+    return out[0], out[1], out[2]
 
 
 def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -73,29 +129,43 @@ def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> 
     points, normals: (N, 3); poly: (N, K, 3) vertices in order (either winding).
     Only the part of the polygon in front of x counts.
     """
-    r = poly - points[:, None, :]
-    height = np.einsum("nkc,nc->nk", r, normals)
-    size = np.abs(r).max(axis=(1, 2))
+    x, y, z = _per_coordinate(poly, points)
+    nx, ny, nz = (np.ascontiguousarray(normals[:, c]) for c in range(3))
+    height = x * nx + y * ny + z * nz
+    size = np.maximum(np.maximum(np.abs(x).max(axis=0), np.abs(y).max(axis=0)), np.abs(z).max(axis=0))
     # polygons well in front of the point need no clipping (the common case, and the fast one)
-    clear = height.min(axis=1) > 1e-9 * np.maximum(size, 1e-300)
+    clear = height.min(axis=0) > 1e-9 * np.maximum(size, 1e-300)
     out = np.zeros(len(points))
+    if clear.all():
+        return _contour(x, y, z, normals)
     if clear.any():
         ci = np.flatnonzero(clear)  # integer indices: a boolean mask over (N, K, 3) is ~30x slower
-        out[ci] = _contour(r[ci], normals[ci])
-    rest = np.flatnonzero(~clear & (height.max(axis=1) > 0))
+        out[ci] = _contour(x[:, ci], y[:, ci], z[:, ci], normals[ci])
+    rest = np.flatnonzero(~clear & (height.max(axis=0) > 0))
     if len(rest):
-        out[rest] = _clipped(points[rest], normals[rest], poly[rest])
+        xr, yr, zr, hr = x[:, rest], y[:, rest], z[:, rest], height[:, rest]
+        # a vertex at the point itself (contact) is dropped by the general path, whose contour
+        # then jumps from its neighbour to its neighbour; so are crossings at the point
+        span = np.sqrt(((poly[rest] - poly[rest].mean(axis=1, keepdims=True)) ** 2).sum(axis=2)).max(axis=1)
+        tiny = 1e3 * _DEGENERATE * np.maximum(span, 1e-300)
+        f, ok, closest = _clipped_convex(xr, yr, zr, hr, normals[rest])
+        near = (np.sqrt(xr * xr + yr * yr + zr * zr) <= tiny).any(axis=0) | (closest <= tiny)
+        out[rest] = f
+        slow = rest[near | ~ok]
+        if len(slow):
+            out[slow] = _clipped(points[slow], normals[slow], poly[slow])
     return out
 
 
 def _clipped(points, normals, poly):
+    """The general clip, for any polygon: vertices at the point are dropped (see _DEGENERATE)."""
     clipped, valid = clip_to_halfspace(points, normals, poly)
     r = clipped - points[:, None, :]
     size = np.linalg.norm(poly - poly.mean(axis=1, keepdims=True), axis=2).max(axis=1)
     rlen = np.linalg.norm(r, axis=2)
     valid &= rlen > _DEGENERATE * np.maximum(size, 1e-300)[:, None]
     verts, any_valid = _forward_fill(clipped, valid)
-    return np.where(any_valid, _contour(verts - points[:, None, :], normals), 0.0)
+    return np.where(any_valid, _contour(*_per_coordinate(verts, points), normals), 0.0)
 
 
 def regular_polygon(centre, axis_u, axis_v, radius_u, radius_v, sides=48):
