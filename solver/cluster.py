@@ -54,6 +54,9 @@ class Clusters:
     member_of: np.ndarray  # COO (root patch, cluster) over every membership
     cluster_of: np.ndarray
     trapped: np.ndarray  # (C,) members trapped under something (patch_groups)
+    # (C, 3, 3) rows sqrt(3 lambda_k) e_k from the eigen-decomposition of the members' area
+    # covariance: centre +- each row are six points with the members' mean and covariance
+    sigma: np.ndarray
 
     def __len__(self):
         return len(self.lo)
@@ -228,10 +231,26 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
     thickness = np.zeros(len(lo))
     np.maximum.at(thickness, cluster_of, depth)
     cum_area = np.concatenate([[0.0], np.cumsum(parea[order])])
+    sigma = _sigma_points(corner, parea[member_of], cluster_of, centre, area)
     # top ends that are single patches (a bin with one member) stay as patches
     trapped = np.zeros(len(lo), dtype=bool) if groups is None else trapped_group(groups[order[lo]])
     return Clusters(order, lo, hi, child_a, child_b, top_ends, centre, radius, area, normal, cone, thickness,
-                    cum_area, member_of, cluster_of, trapped)
+                    cum_area, member_of, cluster_of, trapped, sigma)
+
+
+def _sigma_points(corner, weight, cluster_of, centre, area):
+    """(C, 3, 3) sigma-point offsets of the clusters' area distributions (see Clusters.sigma).
+
+    A triangle's own covariance is (1/12) sum_k (v_k - c)(v_k - c)^T; a member's covariance about
+    the cluster's centre adds (c - C)(c - C)^T."""
+    own = corner - corner.mean(axis=1, keepdims=True)
+    off = corner.mean(axis=1) - centre[cluster_of]
+    second = np.einsum("mkc,mkd->mcd", own, own) / 12.0 + np.einsum("mc,md->mcd", off, off)
+    cov = np.stack([np.bincount(cluster_of, weights=weight * second[:, a, b], minlength=len(area))
+                    for a in range(3) for b in range(3)], 1).reshape(-1, 3, 3)
+    cov /= np.maximum(area, 1e-300)[:, None, None]
+    lam, vec = np.linalg.eigh(cov)
+    return (np.sqrt(3.0 * np.maximum(lam, 0.0))[:, :, None] * np.swapaxes(vec, 1, 2)).astype(np.float32)
 
 
 def ranges(lo, hi):
@@ -310,6 +329,67 @@ def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj):
     g_up = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(r * r, 1e-300)), np.minimum(aa, ab))
     dg_blind = np.where(g0 > 0, 0.0, g_up)
     return g0, rel, excluded, admissible, dg_blind
+
+
+def _centre_area_normal(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray):
+    """end_geometry's centre, area and side-facing normal alone (the rest costs more than them)."""
+    is_c = e < 0
+    c, el = -1 - e[is_c], e[~is_c]
+    centre, normal, area = np.empty((len(e), 3)), np.empty((len(e), 3)), np.empty(len(e))
+    centre[is_c], centre[~is_c] = cl.centre[c], h.centroid[el]
+    area[is_c], area[~is_c] = cl.area[c], h.area[el]
+    normal[is_c] = cl.normal[c]
+    normal[~is_c] = h.normal[el] * (1.0 - 2.0 * s[~is_c])[:, None]
+    return centre, area, normal
+
+
+def _end_spread(h: Hierarchy, cl: Clusters, e: np.ndarray):
+    """(N, 3, 3) offsets from each end's centre and (N,) whether they are a cluster's: a cluster's
+    six points centre +- its sigma rows, a triangle's three points halfway to its corners, have
+    the end's area mean and covariance."""
+    is_c = e < 0
+    out = np.empty((len(e), 3, 3))
+    out[is_c] = cl.sigma[-1 - e[is_c]]
+    el = e[~is_c]
+    out[~is_c] = (h.tri[el] - h.centroid[el][:, None]) / 2.0
+    return out, is_c
+
+
+def second_order_throughput(h: Hierarchy, cl: Clusters, i, si, j, sj):
+    """(N,) unoccluded throughput of pairs with a cluster end, to second order in the ends' extents.
+
+    The centre-point formula A_a A_b cos cos / (pi r^2) is the kernel at the centres; the mean
+    of the kernel over the ends differs from it by half its curvature times their covariance,
+    which sigma points capture exactly (summed over a lamp's links to the floor clusters near
+    ADMISSIBLE, the centre value was 2.3 % off, these 0.03 %: test_cluster.py)."""
+    ca, aa, na = _centre_area_normal(h, cl, i, si)
+    cb, ab, nb = _centre_area_normal(h, cl, j, sj)
+    d = cb - ca
+    d_n_a, d_n_b, d_d = (np.einsum("nc,nc->n", d, x) for x in (na, nb, d))
+
+    def kernel(cos_a_r, cos_b_r, r2):
+        return np.maximum(cos_a_r, 0.0) * np.maximum(cos_b_r, 0.0) / (np.pi * np.maximum(r2 * r2, 1e-300))
+
+    centre = kernel(d_n_a, -d_n_b, d_d)
+
+    def mean_over(offsets, is_c, sign):
+        """The kernel's mean with one end moved by its offsets (sign -1: the end is a, at d - o)."""
+        o_na, o_nb, o_d = (np.einsum("nkc,nc->nk", offsets, x) for x in (na, nb, d))
+        o_o = np.einsum("nkc,nkc->nk", offsets, offsets)
+        total = 0.0
+        for pm in (1.0, -1.0):  # the other half of a cluster's six points
+            s = sign * pm
+            k = kernel(d_n_a[:, None] + s * o_na, -(d_n_b[:, None] + s * o_nb), d_d[:, None] + 2 * s * o_d + o_o)
+            total = total + np.where(is_c | (pm > 0), k.sum(axis=1), 0.0)
+        return total / np.where(is_c, 6.0, 3.0)
+
+    over_a = mean_over(*_end_spread(h, cl, i), -1.0)
+    over_b = mean_over(*_end_spread(h, cl, j), 1.0)
+    # where the centres do not face, moving the ends along their mean normals' planes would
+    # invent an exchange the members need not have: such pairs keep none (approximate's blind
+    # error stands for what they might exchange)
+    g = aa * ab * np.where(centre > 0, np.maximum(over_a + over_b - centre, 0.0), 0.0)
+    return np.minimum(g, np.minimum(aa, ab))
 
 
 def _reach(offset, m, n_other, r_other, t_other):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cluster import VIS_RAYS as CLUSTER_RAYS
-from .cluster import Clusters, approximate, end_size, sample_ends
+from .cluster import Clusters, approximate, end_size, sample_ends, second_order_throughput
 from .formfactor import point_polygon
 from .hierarchy import QUAD_BARY, Hierarchy, children_of, sample_triangles
 
@@ -194,9 +194,10 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     input go to the list instead, for the caller to split (first links must not leak).
     `approx`: approximate()'s result for these pairs, when the caller has it already.
     """
-    g0, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj) if approx is None else approx
+    _, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj) if approx is None else approx
     live = np.flatnonzero(~excluded)
-    i, j, si, sj, g0, rel, blind = i[live], j[live], si[live], sj[live], g0[live], rel[live], blind[live]
+    i, j, si, sj, rel, blind = i[live], j[live], si[live], sj[live], rel[live], blind[live]
+    g0 = second_order_throughput(h, cl, i, si, j, sj)
     if partial_out is None:
         vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, np.arange(CLUSTER_RAYS))
     else:

@@ -159,3 +159,48 @@ def test_the_slit_over_a_lamp_under_a_ceiling_is_kept_apart():
         assert not np.isin(front, groups[2 * rest]).any(), seed
         assert len(np.unique(groups[2 * rest])) == 1, seed
     caster.close()
+
+
+def test_cluster_throughput_is_second_order_accurate():
+    """A small lamp over a floor: the summed throughput of the lamp's element to the floor
+    clusters near the admissibility limit ((R_a + R_b) / r in [0.3, 0.5]) against the exact one
+    (Lambert's contour to every member triangle, 64 stratified points on the lamp). The
+    centre-point formula misses it by the kernel's curvature over the ends: by more than 0.5 %
+    here, or the test would mean nothing; the sigma-point formula must land within 0.15 % (it is
+    exact to second order; the rest is fourth order and the 64-point quadrature)."""
+    from solver.cluster import approximate, end_geometry, second_order_throughput
+    from solver.formfactor import point_polygon
+    from solver.hierarchy import sample_triangles
+
+    b = Builder().grid((0, 0, 0), (2, 0, 0), (0, 2, 0), n=16)
+    b.grid((0.85, 0.85, 0.6), (0, 0.3, 0), (0.3, 0, 0), rho=(0, 0, 0), emit=(1.0, 1.0, 1.0))
+    s = b.scene()
+    h, caster = _setup(s)
+    caster.close()
+    cl = build_clusters(h, None)
+    lamp = np.flatnonzero(h.centroid[:h.n_roots, 2] > 0.5)[0]  # one lamp triangle, facing down (side 0)
+    c = np.arange(len(cl))
+    floor_up = np.array([np.all(cl.order[cl.lo[k]:cl.hi[k]] % 2 == 0) and
+                         np.all(h.centroid[cl.order[cl.lo[k]:cl.hi[k]] // 2, 2] < 0.1) for k in c])
+    c = c[floor_up]
+    i = np.full(len(c), lamp)
+    si = np.zeros(len(c), np.int8)
+    j, sj = -1 - c, np.zeros(len(c), np.int8)
+    ca, ra, *_ = end_geometry(h, cl, i, si)
+    cb, rb, *_ = end_geometry(h, cl, j, sj)
+    ratio = (ra + rb) / np.linalg.norm(cb - ca, axis=1)
+    near = (ratio > 0.3) & (ratio < 0.5)
+    assert near.sum() >= 10
+    i, si, j, sj, c = i[near], si[near], j[near], sj[near], c[near]
+    centre = approximate(h, cl, i, si, j, sj)[0]
+    second = second_order_throughput(h, cl, i, si, j, sj)
+    pts = sample_triangles(h.tri[[lamp]], 64, np.random.default_rng(0))[0]  # stratified
+    down = -h.normal[lamp] if h.normal[lamp][2] > 0 else h.normal[lamp]
+    exact = np.zeros(len(c))
+    for n, k in enumerate(c):
+        tri = h.tri[cl.order[cl.lo[k]:cl.hi[k]] // 2]
+        f = point_polygon(np.repeat(pts, len(tri), 0), np.tile(down, (len(pts) * len(tri), 1)), np.tile(tri, (len(pts), 1, 1)))
+        exact[n] = h.area[lamp] * f.mean() * len(tri)
+    print(f"centre {centre.sum() / exact.sum() - 1:+.4f}, second order {second.sum() / exact.sum() - 1:+.5f}")
+    assert abs(centre.sum() / exact.sum() - 1) > 0.005
+    assert abs(second.sum() / exact.sum() - 1) < 0.0015
