@@ -231,24 +231,27 @@ def build_clusters(h: Hierarchy, groups: np.ndarray | None = None) -> Clusters:
     thickness = np.zeros(len(lo))
     np.maximum.at(thickness, cluster_of, depth)
     cum_area = np.concatenate([[0.0], np.cumsum(parea[order])])
-    sigma = _sigma_points(corner, parea[member_of], cluster_of, centre, area)
+    sigma = _sigma_points(h.tri[tri], parea, member_of, cluster_of, centre, area)
     # top ends that are single patches (a bin with one member) stay as patches
     trapped = np.zeros(len(lo), dtype=bool) if groups is None else trapped_group(groups[order[lo]])
     return Clusters(order, lo, hi, child_a, child_b, top_ends, centre, radius, area, normal, cone, thickness,
                     cum_area, member_of, cluster_of, trapped, sigma)
 
 
-def _sigma_points(corner, weight, cluster_of, centre, area):
+def _sigma_points(corners, parea, member_of, cluster_of, centre, area):
     """(C, 3, 3) sigma-point offsets of the clusters' area distributions (see Clusters.sigma).
 
-    A triangle's own covariance is (1/12) sum_k (v_k - c)(v_k - c)^T; a member's covariance about
-    the cluster's centre adds (c - C)(c - C)^T."""
-    own = corner - corner.mean(axis=1, keepdims=True)
-    off = corner.mean(axis=1) - centre[cluster_of]
-    second = np.einsum("mkc,mkd->mcd", own, own) / 12.0 + np.einsum("mc,md->mcd", off, off)
-    cov = np.stack([np.bincount(cluster_of, weights=weight * second[:, a, b], minlength=len(area))
-                    for a in range(3) for b in range(3)], 1).reshape(-1, 3, 3)
-    cov /= np.maximum(area, 1e-300)[:, None, None]
+    From each patch's second moment A (S + c c^T), with S = (1/12) sum_k (v_k - c)(v_k - c)^T a
+    triangle's own covariance, summed over the members: per patch, not per membership, which
+    would hold a 3 x 3 matrix for every (patch, ancestor) pair."""
+    c = corners.mean(axis=1)
+    own = corners - c[:, None]
+    moment = parea[:, None, None] * (np.einsum("pkc,pkd->pcd", own, own) / 12.0 + np.einsum("pc,pd->pcd", c, c))
+    cov = np.empty((len(area), 3, 3))
+    for a, b in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
+        cov[:, a, b] = np.bincount(cluster_of, weights=moment[member_of, a, b], minlength=len(area))
+        cov[:, a, b] = cov[:, a, b] / np.maximum(area, 1e-300) - centre[:, a] * centre[:, b]
+        cov[:, b, a] = cov[:, a, b]
     lam, vec = np.linalg.eigh(cov)
     return (np.sqrt(3.0 * np.maximum(lam, 0.0))[:, :, None] * np.swapaxes(vec, 1, 2)).astype(np.float32)
 
