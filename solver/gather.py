@@ -61,6 +61,12 @@ class _LeafFlux:
         return pts, nrm, c1 - c0
 
 
+def _add_rows(out, rows, values, lo: int, n: int):
+    """out[rows] += values for rows in [lo, lo + n) (np.add.at, by bincount: several times faster)."""
+    for c in range(values.shape[1]):
+        out[lo:lo + n, c] += np.bincount(rows - lo, weights=values[:, c], minlength=n)
+
+
 def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, flux_table, caster, rng, out):
     """Descend the cluster tree for points idx: far clusters add their formula contribution
     to out; returns (point ids, root patch ids) of the input-triangle patches reached."""
@@ -105,7 +111,7 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
             e = total * (kern * ok).reshape(-1, CLUSTER_RAYS).mean(axis=1)
             bc = b_cluster[cf]
             colour = bc / np.maximum(bc.mean(axis=1, keepdims=True), 1e-300)
-            np.add.at(out, p_id[fi], e[:, None] * colour)
+            _add_rows(out, p_id[fi], e[:, None] * colour, int(idx[0]), len(idx))
         split = np.flatnonzero(~far & ~unseen)
         p_id = np.repeat(p_id[split], 2)
         end = np.stack([cl.child_a[c[split]], cl.child_b[c[split]]], 1).ravel()
@@ -200,7 +206,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
             open_virtual |= test & near & ~real_kids & (depth < 1)
             open_kids = open_real | (partial & real_kids)
             done = test & ~open_virtual & ~open_kids
-            np.add.at(out, p_id[done], (f[done] * vis[done])[:, None] * b[done])
+            _add_rows(out, p_id[done], (f[done] * vis[done])[:, None] * b[done], a, len(idx))
             if touches is not None:
                 reach = np.maximum(NEAR_EDGE * size[e_id], TOUCH * caster.diagonal)
                 near_done = np.flatnonzero(done & (dist - sz < reach))
