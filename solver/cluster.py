@@ -270,19 +270,28 @@ def ranges(lo, hi):
 
 def end_geometry(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray):
     """Centre, bounding radius, area, side-facing unit normal, normal cone and thickness of link ends."""
+    centre, area, normal = _centre_area_normal(h, cl, e, s)
     is_c = e < 0
     c = np.where(is_c, -1 - e, 0)
     el = np.where(is_c, 0, e)
-    sign = (1.0 - 2.0 * s)[:, None]
-    centre = np.where(is_c[:, None], cl.centre[c], h.centroid[el])
-    tri = h.tri[el]
-    el_radius = np.linalg.norm(tri - h.centroid[el][:, None], axis=2).max(axis=1)
+    el_radius = np.linalg.norm(h.tri[el] - h.centroid[el][:, None], axis=2).max(axis=1)
     radius = np.where(is_c, cl.radius[c], el_radius)
-    area = np.where(is_c, cl.area[c], h.area[el])
-    normal = np.where(is_c[:, None], cl.normal[c], h.normal[el] * sign)
     cone = np.where(is_c, cl.cone[c], 0.0)
     thick = np.where(is_c, cl.thickness[c], 0.0)
     return centre, radius, area, normal, cone, thick
+
+
+def _centre_area_normal(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray):
+    """Centre, area and side-facing unit normal of link ends (the part of end_geometry that
+    second_order_throughput needs)."""
+    is_c = e < 0
+    c, el = -1 - e[is_c], e[~is_c]
+    centre, normal, area = np.empty((len(e), 3)), np.empty((len(e), 3)), np.empty(len(e))
+    centre[is_c], centre[~is_c] = cl.centre[c], h.centroid[el]
+    area[is_c], area[~is_c] = cl.area[c], h.area[el]
+    normal[is_c] = cl.normal[c]
+    normal[~is_c] = h.normal[el] * (1.0 - 2.0 * s[~is_c])[:, None]
+    return centre, area, normal
 
 
 def end_size(h: Hierarchy, cl: Clusters, e: np.ndarray) -> np.ndarray:
@@ -332,18 +341,6 @@ def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj):
     g_up = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(r * r, 1e-300)), np.minimum(aa, ab))
     dg_blind = np.where(g0 > 0, 0.0, g_up)
     return g0, rel, excluded, admissible, dg_blind
-
-
-def _centre_area_normal(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray):
-    """end_geometry's centre, area and side-facing normal alone (the rest costs more than them)."""
-    is_c = e < 0
-    c, el = -1 - e[is_c], e[~is_c]
-    centre, normal, area = np.empty((len(e), 3)), np.empty((len(e), 3)), np.empty(len(e))
-    centre[is_c], centre[~is_c] = cl.centre[c], h.centroid[el]
-    area[is_c], area[~is_c] = cl.area[c], h.area[el]
-    normal[is_c] = cl.normal[c]
-    normal[~is_c] = h.normal[el] * (1.0 - 2.0 * s[~is_c])[:, None]
-    return centre, area, normal
 
 
 def _end_spread(h: Hierarchy, cl: Clusters, e: np.ndarray):

@@ -54,12 +54,12 @@ def _forward_fill(verts, valid):
     return np.take_along_axis(verts, filled[..., None], axis=1), any_valid
 
 
-def _contour(x: np.ndarray, y: np.ndarray, z: np.ndarray, normals: np.ndarray) -> np.ndarray:
+def _contour(x: np.ndarray, y: np.ndarray, z: np.ndarray, n: tuple) -> np.ndarray:
     """Lambert's sum for vertex vectors given per coordinate, (K, N) each, seen from points
-    with normals (N, 3). One (N,) pass per edge: reductions over the tiny vertex axis and
-    strided xyz triples cost numpy more than the arithmetic (this runs ~10^8 times a bake)."""
+    with normals n = (nx, ny, nz), (N,) each. One (N,) pass per edge: reductions over the tiny
+    vertex axis and strided xyz triples cost numpy more than the arithmetic (this runs ~10^8
+    times a bake)."""
     k_count = x.shape[0]
-    n = tuple(np.ascontiguousarray(normals[:, c]) for c in range(3))
     total = np.zeros(x.shape[1])
     for k in range(k_count):
         m = (k + 1) % k_count
@@ -78,14 +78,14 @@ def _edge_term(ax, ay, az, bx, by, bz, nx, ny, nz):
     return gamma * (cx * nx + cy * ny + cz * nz) / np.maximum(clen, 1e-300)
 
 
-def _clipped_convex(x, y, z, height, normals):
+def _clipped_convex(x, y, z, height, n):
     """Lambert's sum over the part in front of the point of convex polygons given as (K, N)
     vertex vectors with their heights over the tangent plane, edge by edge: an edge keeps its
     part in front, and the segment from where the contour leaves the half-space to where it
     comes back closes it. Returns (sums (N,), ok (N,), the crossings' least distance to the
-    point (N,)): rows with more than one exit are not convex, and are left to the general path."""
+    point (N,)): rows with more than one exit are not convex, and are left to the general path.
+    n: the points' normals as in _contour."""
     k_count, rows = x.shape
-    n = tuple(np.ascontiguousarray(normals[:, c]) for c in range(3))
     inside = height >= 0
     total = np.zeros(rows)
     exit_p = np.zeros((3, rows))
@@ -123,6 +123,11 @@ def _per_coordinate(poly: np.ndarray, points: np.ndarray):
     return out[0], out[1], out[2]
 
 
+def _per_component(v: np.ndarray) -> tuple:
+    """(N, 3) -> three contiguous (N,) arrays."""
+    return tuple(np.ascontiguousarray(v[:, c]) for c in range(3))
+
+
 def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """(N,) unoccluded form factor from the point x (with unit normal n) to the polygon.
 
@@ -130,17 +135,17 @@ def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> 
     Only the part of the polygon in front of x counts.
     """
     x, y, z = _per_coordinate(poly, points)
-    nx, ny, nz = (np.ascontiguousarray(normals[:, c]) for c in range(3))
-    height = x * nx + y * ny + z * nz
+    n = _per_component(normals)
+    height = x * n[0] + y * n[1] + z * n[2]
     size = np.maximum(np.maximum(np.abs(x).max(axis=0), np.abs(y).max(axis=0)), np.abs(z).max(axis=0))
     # polygons well in front of the point need no clipping (the common case, and the fast one)
     clear = height.min(axis=0) > 1e-9 * np.maximum(size, 1e-300)
     out = np.zeros(len(points))
     if clear.all():
-        return _contour(x, y, z, normals)
+        return _contour(x, y, z, n)
     if clear.any():
         ci = np.flatnonzero(clear)  # integer indices: a boolean mask over (N, K, 3) is ~30x slower
-        out[ci] = _contour(x[:, ci], y[:, ci], z[:, ci], normals[ci])
+        out[ci] = _contour(x[:, ci], y[:, ci], z[:, ci], tuple(c[ci] for c in n))
     rest = np.flatnonzero(~clear & (height.max(axis=0) > 0))
     if len(rest):
         xr, yr, zr, hr = x[:, rest], y[:, rest], z[:, rest], height[:, rest]
@@ -148,7 +153,7 @@ def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> 
         # then jumps from its neighbour to its neighbour; so are crossings at the point
         span = np.sqrt(((poly[rest] - poly[rest].mean(axis=1, keepdims=True)) ** 2).sum(axis=2)).max(axis=1)
         tiny = 1e3 * _DEGENERATE * np.maximum(span, 1e-300)
-        f, ok, closest = _clipped_convex(xr, yr, zr, hr, normals[rest])
+        f, ok, closest = _clipped_convex(xr, yr, zr, hr, tuple(c[rest] for c in n))
         near = (np.sqrt(xr * xr + yr * yr + zr * zr) <= tiny).any(axis=0) | (closest <= tiny)
         out[rest] = f
         slow = rest[near | ~ok]
@@ -165,7 +170,7 @@ def _clipped(points, normals, poly):
     rlen = np.linalg.norm(r, axis=2)
     valid &= rlen > _DEGENERATE * np.maximum(size, 1e-300)[:, None]
     verts, any_valid = _forward_fill(clipped, valid)
-    return np.where(any_valid, _contour(*_per_coordinate(verts, points), normals), 0.0)
+    return np.where(any_valid, _contour(*_per_coordinate(verts, points), _per_component(normals)), 0.0)
 
 
 def regular_polygon(centre, axis_u, axis_v, radius_u, radius_v, sides=48):
