@@ -10,7 +10,7 @@ from . import corners
 from . import lights as lightmod
 from .detector import seen_points, trace_detectors
 from .events import Reporter
-from .gather import gather_irradiance
+from .gather import PARTS, gather_irradiance
 from .estimate import pick, point_error, relative_rms, solution_part
 from .contact import Split, split_contacts
 from .frame import Frame
@@ -19,7 +19,7 @@ from .cluster import Clusters, build_clusters, patch_groups
 from .linking import initial_links, link_budget, link_errors, new_elements, refine, split_plan
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
-from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_importance, solve_radiosity
+from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_dual
 from .visibility import RayCaster
 
 MAX_REFLECTANCE = 0.999
@@ -139,15 +139,14 @@ class Solution:
             caster.close()
 
 
-def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check, guess_psi=None):
+def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check, threads, guess_psi=None):
     """Radiosity and (with detector values r) importance on one hierarchy, and the response
     pair <R, B>, <E, Psi>; without r, Psi is the leaf area (view-independent)."""
-    b, stats_b = solve_radiosity(t, rho, emitted, guess=guess_b, check=check, tolerance=tolerance)
+    b, stats_b, psi, stats_p = solve_dual(t, rho, emitted, r, guess_b, guess_psi, check, tolerance, threads)
     if r is None:
         psi = np.repeat(t.area_leaf[:, None], rho.shape[1], axis=1)
         resp = float((psi * b).sum(axis=0).mean())
         return b, psi, stats_b, [], resp, resp
-    psi, stats_p = solve_importance(t, rho, r, guess=guess_psi, check=check, tolerance=tolerance)
     return (b, psi, stats_b, stats_p, float((r[:, None] * b).sum(axis=0).mean()),
             float((emitted * psi).sum(axis=0).mean()))
 
@@ -533,7 +532,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 was = 2 * np.where(leaves < len(b_node_prev) // 2, leaves, h.parent[leaves])
                 guess_b = b_node_prev[np.repeat(was, 2) + np.tile([0, 1], len(leaves))]
             b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, guess_b, ROUND_TOLERANCE,
-                                                                      rep.check)
+                                                                      rep.check, caster.threads)
             response = max(resp_rb, 1e-300)
             rho_node = t.from_roots(np.repeat(rho_c, 2, axis=0))
             b_node = np.stack([t.pull(b[:, c]) for c in range(channels)], 1)
@@ -628,7 +627,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         # the rounds' solves stopped at ROUND_TOLERANCE: polish the last one (its response pair
         # is the report's, equal to 1e-6)
         # (importance from its own loose solution on this hierarchy, not from the round before)
-        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check, psi)
+        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check, caster.threads, psi)
         report.iterations[-1].update(response_rb=resp_rb, response_epsi=resp_epsi,
                                      residual=max([x[1] for x in stats_b + stats_p], default=0.0))
         report.iterations[-1]["cg_iterations"] += [x[0] for x in stats_b] + [x[0] for x in stats_p]
@@ -657,29 +656,65 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
 def _first_shot(h, kept_to_all, rho_all, emit_all, lights, env, caster, rng, channels, rep):
     """first_shot for gather_irradiance, or None when nothing emits: rho x the irradiance from
     emitting faces, lights and world at the corners of element patches (2 element + side),
-    gathered when first asked for (only leaves the final gather splits near a point are)."""
+    gathered when first asked for (only leaves the final gather splits near a point are).
+    Each part of the gather has a cache and a generator of its own, kept from one gather to
+    the next, so what a part finds does not depend on what another did first."""
     emit_root = np.pi * emit_all[kept_to_all[h.root]][:, :channels]
     if emit_root.max(initial=0.0) <= 0 and not lights and env.max() <= 0:
         return None
     emit_node = np.repeat(emit_root, 2, axis=0)
-    cache = np.full((2 * len(h), 3, channels), np.nan)
-    gen = np.random.default_rng(rng.integers(2 ** 63))
+    seed = int(rng.integers(2 ** 63))
+    parts = {}
 
-    def first_shot(patch):
-        need = np.unique(patch[np.isnan(cache[patch, 0, 0])])
-        if len(need):
-            e, side = need // 2, need % 2
-            n_s = np.repeat(h.normal[e] * (1.0 - 2.0 * side)[:, None], 3, axis=0)
-            corners = h.tri[e] + (h.tri[e].mean(axis=1, keepdims=True) - h.tri[e]) * CORNER_INSET
-            at = corners.reshape(-1, 3) + n_s * caster.offset
-            irr = gather_irradiance(at, n_s, h, emit_node, caster, gen, rep)
-            if lights or env.max() > 0:
-                irr += lightmod.direct_irradiance(at, n_s, lights, env, caster, gen, ELEMENT_LIGHT_SAMPLES,
-                                                  rep)[:, :channels]
-            cache[need] = rho_all[kept_to_all[h.root[e]]][:, None, :channels] * irr.reshape(len(e), 3, channels)
-        return cache[patch]
+    def part(k):
+        if k not in parts:
+            parts[k] = _FirstShotCache(2 * len(h), channels, np.random.default_rng([seed, k]))
+        cache = parts[k]
 
-    return first_shot
+        def first_shot(patch):
+            need = cache.missing(patch)
+            if len(need):
+                e, side = need // 2, need % 2
+                n_s = np.repeat(h.normal[e] * (1.0 - 2.0 * side)[:, None], 3, axis=0)
+                corners = h.tri[e] + (h.tri[e].mean(axis=1, keepdims=True) - h.tri[e]) * CORNER_INSET
+                at = corners.reshape(-1, 3) + n_s * caster.offset
+                irr = gather_irradiance(at, n_s, h, emit_node, caster, cache.rng, rep)
+                if lights or env.max() > 0:
+                    irr += lightmod.direct_irradiance(at, n_s, lights, env, caster, cache.rng, ELEMENT_LIGHT_SAMPLES,
+                                                      rep)[:, :channels]
+                cache.add(need, rho_all[kept_to_all[h.root[e]]][:, None, :channels] * irr.reshape(len(e), 3, channels))
+            return cache.get(patch)
+
+        return first_shot
+
+    return part
+
+
+class _FirstShotCache:
+    """(3, C) values for some of n patches: a slot per patch, values in a growing array (a
+    dense (n, 3, C) array per part would be 8 x 29 MB at 200k elements)."""
+
+    def __init__(self, n, channels, rng):
+        self.slot = np.full(n, -1, dtype=np.int32)
+        self.values = np.zeros((64, 3, channels))
+        self.used = 0
+        self.rng = rng
+
+    def missing(self, patch):
+        return np.unique(patch[self.slot[patch] < 0])
+
+    def add(self, patch, values):
+        end = self.used + len(patch)
+        if end > len(self.values):
+            grown = np.zeros((max(end, 2 * len(self.values)),) + self.values.shape[1:])
+            grown[:self.used] = self.values[:self.used]
+            self.values = grown
+        self.values[self.used:end] = values
+        self.slot[patch] = np.arange(self.used, end, dtype=np.int32)
+        self.used = end
+
+    def get(self, patch):
+        return self.values[self.slot[patch]]
 
 
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct, use_imp, clusters,
@@ -749,9 +784,17 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     kept_to_all = np.flatnonzero(to_kept >= 0)
     first_shot = _first_shot(h, kept_to_all, rho_all, emit_all, lights, env, caster, rng, channels, rep)
 
+    # the gather's parts are slabs across the gathered points' longest extent, the same slabs in
+    # every gather (points, partners, the estimate's second gather), so each part's first-shot
+    # cache holds what its points need
+    spread = p[g] if len(g) else p
+    axis = int(np.argmax(np.ptp(spread, axis=0))) if len(spread) else 0
+    edges = np.quantile(spread[:, axis], np.arange(1, PARTS) / PARTS) if len(spread) else np.zeros(PARTS - 1)
+
     def gathered(at, normals, gen, on_progress=None, touches=None):
         """(len(at), C) irradiance at positions `at`: the hierarchy's light and the lights'."""
-        e = gather_irradiance(at, normals, h, b_node, caster, gen, rep, on_progress, clusters, touches, first_shot)
+        e = gather_irradiance(at, normals, h, b_node, caster, gen, rep, on_progress, clusters, touches, first_shot,
+                              np.searchsorted(edges, at[:, axis], side="right"))
         if lights or env.max() > 0:
             e += lightmod.direct_irradiance(at, normals, lights, env, caster, gen, POINT_LIGHT_SAMPLES,
                                             rep)[:, :channels]

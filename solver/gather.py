@@ -17,12 +17,14 @@ from .cluster import Clusters
 from .corners import NEAR_EDGE, TOUCH, touching
 from .formfactor import point_polygon
 from .hierarchy import Hierarchy, barycentric, children_of, sample_triangles
+from .parallel import map_chunks, spans
 
 NEAR = 0.5  # open an element whose size exceeds this fraction of its distance
 MAX_VIRTUAL_DEPTH = 4  # extra splits of a partly visible leaf (4**4 sub-triangles)
 RAYS = 4
 SMALL = 2e-3  # sources below this share of a point's unoccluded total get one shadow ray
-POINT_BLOCK = 128
+POINT_BLOCK = 512  # points per block: larger blocks spend less of the time in Python (and its lock)
+PARTS = 4  # parts of the points, run on the bake's threads
 NEAR_CLUSTER = 0.1  # a cluster smaller than this fraction of its distance counts as one source
 CLUSTER_RAYS = 4  # shadow rays from a point to a far cluster (stratified over its members)
 CORNER_BARY = np.array([[0.98, 0.01, 0.01], [0.01, 0.98, 0.01], [0.01, 0.01, 0.98]])
@@ -121,110 +123,141 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
 
 
 def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, reporter=None, on_progress=None,
-                      clusters: Clusters | None = None, touches: list | None = None, first_shot=None):
+                      clusters: Clusters | None = None, touches: list | None = None, first_shot=None,
+                      part_of: np.ndarray | None = None):
     """(P, C) irradiance at points (P,3) on the side of normals (P,3) from patch radiosity b_node
     (element patches 2N, then one row per cluster). With clusters, the traversal starts at the
     top of the cluster tree, so far-away groups of triangles cost one formula and a few rays.
     With a list `touches`, the sources that touch a point (a wall meeting its floor) are
-    appended to it as `Touch`es, for solver.corners. first_shot(patches (n,)) -> (n, 3, C): the
-    reflected first-shot light (rho x direct irradiance) at each element patch's corners; the
-    pieces a leaf is split into below the hierarchy then vary linearly with it about the leaf's
-    value (the top of a wall grazed by a lamp just under the ceiling is dark at the ceiling and
-    bright a few centimetres down, and a ceiling point beside it sees mostly that top strip)."""
+    appended to it as `Touch`es, for solver.corners. first_shot(part) -> f(patches (n,)) ->
+    (n, 3, C): the reflected first-shot light (rho x direct irradiance) at each element patch's
+    corners, one f per part of the points; the pieces a leaf is split into below the hierarchy
+    then vary linearly with it about the leaf's value (the top of a wall grazed by a lamp just
+    under the ceiling is dark at the ceiling and bright a few centimetres down, and a ceiling
+    point beside it sees mostly that top strip).
+
+    The points are gathered in parts, each on one of caster.threads: part_of (P,) >= 0
+    names each point's (the bake gives slabs of the scene, so a part's first-shot
+    values are mostly its own, in every gather); without it, all are one part."""
     n_pts = len(points)
-    channels = b_node.shape[1]
-    out = np.zeros((n_pts, channels))
+    out = np.zeros((n_pts, b_node.shape[1]))
     bright = b_node[:2 * len(h)].max(axis=1) > 0  # per element patch
-    # roots that emit or reflect anything on either side
-    roots = np.flatnonzero(bright[0:2 * h.n_roots:2] | bright[1:2 * h.n_roots:2])
+    flux_table = _LeafFlux(h, clusters, b_node) if clusters is not None else None
+    if part_of is None:
+        part_of = np.zeros(n_pts, dtype=np.int64)
+    order = np.argsort(part_of, kind="stable")
+    n_parts = int(part_of.max(initial=-1)) + 1
+    bounds = np.searchsorted(part_of[order], np.arange(n_parts + 1))
+    parts = [k for k in range(n_parts) if bounds[k + 1] > bounds[k]]
+    pts, nrm = points[order], normals[order]
+
+    def part(_, k, gen):
+        found = [] if touches is not None else None
+        shot = first_shot(k) if first_shot is not None else None
+        for a in range(bounds[k], bounds[k + 1], POINT_BLOCK):
+            _gather_block(np.arange(a, min(bounds[k + 1], a + POINT_BLOCK)), pts, nrm, h, b_node, bright, caster,
+                          gen, clusters, flux_table, found, shot, out)
+            if reporter is not None:
+                reporter.check()
+        return found
+
+    done = map_chunks(part, parts, rng, caster.threads,
+                      None if on_progress is None else lambda k, total: on_progress(k / total))
+    result = np.empty_like(out)
+    result[order] = out
+    if touches is not None:
+        for found in done:
+            for touch in found:
+                touch.point = order[touch.point]
+            touches.extend(found)
+    return result
+
+
+def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rng, clusters, flux_table, touches,
+                  first_shot, out):
+    """gather_irradiance for the points idx (a contiguous run), added to out[idx]."""
+    a = int(idx[0])
     size = h.size
-    if clusters is not None:
-        flux_table = _LeafFlux(h, clusters, b_node)
-    for a in range(0, n_pts, POINT_BLOCK):
-        idx = np.arange(a, min(n_pts, a + POINT_BLOCK))
-        if clusters is None:
-            p_id = np.repeat(idx, len(roots))
-            e_id = np.tile(roots, len(idx))
-            want = np.full(len(e_id), -1)
-        else:
-            p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], flux_table, caster,
-                                        rng, out)
-            e_id, want = patch // 2, patch % 2
-        tri = h.tri[e_id]
-        depth = np.zeros(len(e_id), dtype=np.int8)
-        first = True
-        while len(p_id):
-            p, n = points[p_id], normals[p_id]
-            rel = tri - p[:, None, :]
-            h_corner = np.einsum("nkc,nc->nk", rel, n)
-            ahead = (h_corner[:, 0] > 0) | (h_corner[:, 1] > 0) | (h_corner[:, 2] > 0)
-            c = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3.0
-            side = (np.einsum("nc,nc->n", p - c, h.normal[e_id]) < 0).astype(np.int64)
-            # a patch reached through a cluster stands for one side only
-            live = np.flatnonzero(ahead & bright[2 * e_id + side] & ((want < 0) | (want == side)))
-            p_id, e_id, tri, depth, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, p, n, c, side))
-            b = b_node[2 * e_id + side]
-            if first_shot is not None and (depth > 0).any():
-                # pieces of leaves near the point (far ones are seen at about one angle: their mean)
-                v = np.flatnonzero(depth > 0)
-                leaf_c = h.tri[e_id[v]].mean(axis=1) - p[v]
-                v = v[size[e_id[v]] > NEAR * np.sqrt(np.einsum("nc,nc->n", leaf_c, leaf_c))]
-                corner = first_shot(2 * e_id[v] + side[v])
-                lam = barycentric(h.tri[e_id[v]], c[v])
-                b[v] = np.maximum(b[v] + np.einsum("mk,mkc->mc", lam, corner) - corner.mean(axis=1), 0.0)
-            dc = c - p
-            dist = np.sqrt(np.einsum("nc,nc->n", dc, dc))
-            real_kids = (depth == 0) & (h.child[e_id] >= 0)
-            sz = np.where(depth == 0, size[e_id], size[e_id] / 2.0 ** depth)
-            near = sz > NEAR * dist
-            open_real = real_kids & near
-            f = point_polygon(p, n, tri)
-            test = ~open_real & (f > 0)
-            contrib = f * b.mean(axis=1)
-            if first:  # each point's unoccluded total from the top level sets what counts as small
-                total = np.bincount(p_id - a, weights=contrib, minlength=len(idx))
-                first = False
-            small = contrib < SMALL * total[p_id - a]
-            vis = np.ones(len(p_id))
-            mixed = np.zeros(len(p_id), dtype=bool)
-            for ti, rays, probes in ((np.flatnonzero(test & ~small), RAYS, CORNER_BARY),
-                                     (np.flatnonzero(test & small), 1, CORNER_BARY[:0])):
-                if len(ti) == 0:
-                    continue
-                side_n = h.normal[e_id[ti]] * (1.0 - 2.0 * side[ti])[:, None]  # the source's side facing p
-                # stratified random targets estimate the visible share; rays to points near the
-                # corners find shadow edges that the random ones happen to miss
-                targets = np.concatenate([sample_triangles(tri[ti], rays, rng),
-                                          np.einsum("qk,nkc->nqc", probes, tri[ti])], axis=1)
-                m = targets.shape[1]
-                ok = caster.visible(np.repeat(p[ti], m, 0), targets.reshape(-1, 3), np.repeat(n[ti], m, 0),
-                                    np.repeat(side_n, m, 0)).reshape(-1, m)
-                vis[ti] = ok[:, :rays].mean(axis=1)
-                mixed[ti] = ok.any(axis=1) & ~ok.all(axis=1)
-            partial = test & ~small & mixed
-            open_virtual = partial & ~real_kids & (depth < MAX_VIRTUAL_DEPTH)
-            open_virtual |= test & near & ~real_kids & (depth < 1)
-            open_kids = open_real | (partial & real_kids)
-            done = test & ~open_virtual & ~open_kids
-            _add_rows(out, p_id[done], (f[done] * vis[done])[:, None] * b[done], a, len(idx))
-            if touches is not None:
-                reach = np.maximum(NEAR_EDGE * size[e_id], TOUCH * caster.diagonal)
-                near_done = np.flatnonzero(done & (dist - sz < reach))
-                touches.append(touching(p_id[near_done], p[near_done], n[near_done], tri[near_done], e_id[near_done],
-                                        side[near_done], (f * vis)[near_done], b[near_done], reach[near_done],
-                                        TOUCH * caster.diagonal))
-            # next frontier: real children, or geometric sub-triangles of a leaf
-            rk = np.flatnonzero(open_kids)
-            vk = np.flatnonzero(open_virtual & ~open_kids)
-            kid_ids = (h.child[e_id[rk]][:, None] + np.arange(4)).ravel()
-            p_id = np.concatenate([np.repeat(p_id[rk], 4), np.repeat(p_id[vk], 4)])
-            tri = np.concatenate([h.tri[kid_ids], children_of(tri[vk]).reshape(-1, 3, 3)])
-            e_id = np.concatenate([kid_ids, np.repeat(e_id[vk], 4)])
-            depth = np.concatenate([np.zeros(4 * len(rk), np.int8), np.repeat(depth[vk] + 1, 4).astype(np.int8)])
-            want = np.full(len(p_id), -1)
-        if reporter is not None:
-            reporter.check()
-        if on_progress is not None:
-            on_progress(min(n_pts, a + POINT_BLOCK) / n_pts)
-    return out
+    if clusters is None:
+        # roots that emit or reflect anything on either side
+        roots = np.flatnonzero(bright[0:2 * h.n_roots:2] | bright[1:2 * h.n_roots:2])
+        p_id = np.repeat(idx, len(roots))
+        e_id = np.tile(roots, len(idx))
+        want = np.full(len(e_id), -1)
+    else:
+        p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], flux_table, caster,
+                                    rng, out)
+        e_id, want = patch // 2, patch % 2
+    tri = h.tri[e_id]
+    depth = np.zeros(len(e_id), dtype=np.int8)
+    first = True
+    while len(p_id):
+        p, n = points[p_id], normals[p_id]
+        rel = tri - p[:, None, :]
+        h_corner = np.einsum("nkc,nc->nk", rel, n)
+        ahead = (h_corner[:, 0] > 0) | (h_corner[:, 1] > 0) | (h_corner[:, 2] > 0)
+        c = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3.0
+        side = (np.einsum("nc,nc->n", p - c, h.normal[e_id]) < 0).astype(np.int64)
+        # a patch reached through a cluster stands for one side only
+        live = np.flatnonzero(ahead & bright[2 * e_id + side] & ((want < 0) | (want == side)))
+        p_id, e_id, tri, depth, p, n, c, side = (x[live] for x in (p_id, e_id, tri, depth, p, n, c, side))
+        b = b_node[2 * e_id + side]
+        if first_shot is not None and (depth > 0).any():
+            # pieces of leaves near the point (far ones are seen at about one angle: their mean)
+            v = np.flatnonzero(depth > 0)
+            leaf_c = h.tri[e_id[v]].mean(axis=1) - p[v]
+            v = v[size[e_id[v]] > NEAR * np.sqrt(np.einsum("nc,nc->n", leaf_c, leaf_c))]
+            corner = first_shot(2 * e_id[v] + side[v])
+            lam = barycentric(h.tri[e_id[v]], c[v])
+            b[v] = np.maximum(b[v] + np.einsum("mk,mkc->mc", lam, corner) - corner.mean(axis=1), 0.0)
+        dc = c - p
+        dist = np.sqrt(np.einsum("nc,nc->n", dc, dc))
+        real_kids = (depth == 0) & (h.child[e_id] >= 0)
+        sz = np.where(depth == 0, size[e_id], size[e_id] / 2.0 ** depth)
+        near = sz > NEAR * dist
+        open_real = real_kids & near
+        f = point_polygon(p, n, tri)
+        test = ~open_real & (f > 0)
+        contrib = f * b.mean(axis=1)
+        if first:  # each point's unoccluded total from the top level sets what counts as small
+            total = np.bincount(p_id - a, weights=contrib, minlength=len(idx))
+            first = False
+        small = contrib < SMALL * total[p_id - a]
+        vis = np.ones(len(p_id))
+        mixed = np.zeros(len(p_id), dtype=bool)
+        for ti, rays, probes in ((np.flatnonzero(test & ~small), RAYS, CORNER_BARY),
+                                 (np.flatnonzero(test & small), 1, CORNER_BARY[:0])):
+            if len(ti) == 0:
+                continue
+            side_n = h.normal[e_id[ti]] * (1.0 - 2.0 * side[ti])[:, None]  # the source's side facing p
+            # stratified random targets estimate the visible share; rays to points near the
+            # corners find shadow edges that the random ones happen to miss
+            targets = np.concatenate([sample_triangles(tri[ti], rays, rng),
+                                      np.einsum("qk,nkc->nqc", probes, tri[ti])], axis=1)
+            m = targets.shape[1]
+            ok = caster.visible(np.repeat(p[ti], m, 0), targets.reshape(-1, 3), np.repeat(n[ti], m, 0),
+                                np.repeat(side_n, m, 0)).reshape(-1, m)
+            vis[ti] = ok[:, :rays].mean(axis=1)
+            mixed[ti] = ok.any(axis=1) & ~ok.all(axis=1)
+        partial = test & ~small & mixed
+        open_virtual = partial & ~real_kids & (depth < MAX_VIRTUAL_DEPTH)
+        open_virtual |= test & near & ~real_kids & (depth < 1)
+        open_kids = open_real | (partial & real_kids)
+        done = test & ~open_virtual & ~open_kids
+        _add_rows(out, p_id[done], (f[done] * vis[done])[:, None] * b[done], a, len(idx))
+        if touches is not None:
+            reach = np.maximum(NEAR_EDGE * size[e_id], TOUCH * caster.diagonal)
+            near_done = np.flatnonzero(done & (dist - sz < reach))
+            touches.append(touching(p_id[near_done], p[near_done], n[near_done], tri[near_done], e_id[near_done],
+                                    side[near_done], (f * vis)[near_done], b[near_done], reach[near_done],
+                                    TOUCH * caster.diagonal))
+        # next frontier: real children, or geometric sub-triangles of a leaf
+        rk = np.flatnonzero(open_kids)
+        vk = np.flatnonzero(open_virtual & ~open_kids)
+        kid_ids = (h.child[e_id[rk]][:, None] + np.arange(4)).ravel()
+        p_id = np.concatenate([np.repeat(p_id[rk], 4), np.repeat(p_id[vk], 4)])
+        tri = np.concatenate([h.tri[kid_ids], children_of(tri[vk]).reshape(-1, 3, 3)])
+        e_id = np.concatenate([kid_ids, np.repeat(e_id[vk], 4)])
+        depth = np.concatenate([np.zeros(4 * len(rk), np.int8), np.repeat(depth[vk] + 1, 4).astype(np.int8)])
+        want = np.full(len(p_id), -1)
 

@@ -10,9 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 from .formfactor import point_polygon, regular_polygon
+from .parallel import map_chunks, spans
 from .scene import AreaLight, PointLight, SpotLight, SunLight
 
-CHUNK = 1 << 14  # points per batch: bounds memory and keeps cancellation responsive
+# points per chunk of work: CHUNK_RAYS / samples, at least MIN_CHUNK (bounds memory, keeps
+# cancellation responsive, and gives the bake's threads several chunks)
+CHUNK_RAYS = 1 << 16
+MIN_CHUNK = 256
 
 
 def area_radiance(light: AreaLight) -> np.ndarray:
@@ -187,17 +191,21 @@ def direct_irradiance(pts, nrm, lights, environment, caster, rng, samples=16, re
     """(N, 3) irradiance from all lights and the world at points `pts` with side normals `nrm`."""
     out = np.zeros((len(pts), 3))
     env = np.asarray(environment, dtype=np.float64)
-    for a in range(0, len(pts), CHUNK):
-        p, n = pts[a:a + CHUNK], nrm[a:a + CHUNK]
+
+    def chunk(k, span, gen):
+        a, b = span
+        p, n = pts[a:b], nrm[a:b]
         for light in lights:
             if isinstance(light, (PointLight, SpotLight)):
-                out[a:a + CHUNK] += _point_like(light, p, n, caster, samples, rng)
+                out[a:b] += _point_like(light, p, n, caster, samples, gen)
             elif isinstance(light, SunLight):
-                out[a:a + CHUNK] += _sun(light, p, n, caster, samples, rng)
+                out[a:b] += _sun(light, p, n, caster, samples, gen)
             elif isinstance(light, AreaLight):
-                out[a:a + CHUNK] += _area(light, p, n, caster, samples, rng)
+                out[a:b] += _area(light, p, n, caster, samples, gen)
         if env.max() > 0:
-            out[a:a + CHUNK] += _environment(env, p, n, caster, samples, rng)
+            out[a:b] += _environment(env, p, n, caster, samples, gen)
         if reporter is not None:
             reporter.check()
+
+    map_chunks(chunk, spans(len(pts), max(MIN_CHUNK, CHUNK_RAYS // max(int(samples), 1))), rng, caster.threads)
     return out

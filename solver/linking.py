@@ -16,8 +16,9 @@ from .cluster import VIS_RAYS as CLUSTER_RAYS
 from .cluster import Clusters, approximate, end_size, sample_ends, second_order_throughput
 from .formfactor import point_polygon
 from .hierarchy import QUAD_BARY, Hierarchy, children_of, sample_triangles
+from .parallel import map_chunks, spans
 
-PAIR_CHUNK = 1 << 15
+PAIR_CHUNK = 1 << 13  # pairs per chunk of work (chunks run on the bake's threads)
 VIS_RAYS = 4
 PRETEST_STRATA = np.array([1, 5, 10, 14])  # of the CLUSTER_RAYS strata: cast first for first links
 _PRETEST_REST = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
@@ -232,18 +233,20 @@ def concat(parts) -> Links:
 
 def evaluate(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, reporter=None) -> Links:
     """Links for the pairs of ends (i, si)-(j, sj); ends < 0 are clusters."""
-    parts = []
-    for s in range(0, len(i), PAIR_CHUNK):
-        sl = slice(s, s + PAIR_CHUNK)
+    def chunk(k, span, gen):
+        sl = slice(*span)
         ii, jj, ssi, ssj = i[sl], j[sl], si[sl], sj[sl]
         el = (ii >= 0) & (jj >= 0)
+        parts = []
         if el.any():
-            parts.append(_evaluate_elements(h, ii[el], jj[el], ssi[el], ssj[el], caster, rng))
+            parts.append(_evaluate_elements(h, ii[el], jj[el], ssi[el], ssj[el], caster, gen))
         if (~el).any():
-            parts.append(_evaluate_clusters(h, cl, ii[~el], jj[~el], ssi[~el], ssj[~el], caster, rng))
+            parts.append(_evaluate_clusters(h, cl, ii[~el], jj[~el], ssi[~el], ssj[~el], caster, gen))
         if reporter is not None:
             reporter.check()
-    return concat(parts)
+        return concat(parts)
+
+    return concat(map_chunks(chunk, spans(len(i), PAIR_CHUNK), rng, caster.threads))
 
 
 def _as_ends(x):
@@ -256,24 +259,27 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
     pair made the temporaries, not the links, the bake's peak memory): admissible pairs are
     linked, and partly visible ones too unless ``split_partial``. Returns (links, indices of
     the pairs to split)."""
-    parts, split = [], []
-    for s in range(0, len(ea), PAIR_CHUNK):
-        sl = slice(s, s + PAIR_CHUNK)
-        approx = approximate(h, cl, ea[sl], sa[sl], eb[sl], sb[sl])
+    def chunk(k, span, gen):
+        s, e = span
+        approx = approximate(h, cl, ea[s:e], sa[s:e], eb[s:e], sb[s:e])
         excluded, admissible = approx[2], approx[3]
         ok_local = np.flatnonzero(~excluded & admissible)
         ok = s + ok_local
-        split.append(s + np.flatnonzero(~excluded & ~admissible))
+        split = [s + np.flatnonzero(~excluded & ~admissible)]
+        linked = Links.empty()
         if len(ok):
             hidden = [] if split_partial else None
-            parts.append(_evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, rng, hidden,
-                                            tuple(x[ok_local] for x in approx)))
+            linked = _evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, gen, hidden,
+                                        tuple(x[ok_local] for x in approx))
             if hidden:
                 split.append(ok[hidden[0]])
         if reporter is not None:
             reporter.check()
-    split = np.sort(np.concatenate(split)) if split else np.zeros(0, np.int64)
-    return concat(parts), split
+        return linked, np.concatenate(split)
+
+    done = map_chunks(chunk, spans(len(ea), PAIR_CHUNK), rng, caster.threads)
+    split = np.sort(np.concatenate([x[1] for x in done])) if done else np.zeros(0, np.int64)
+    return concat([x[0] for x in done]), split
 
 
 def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None,

@@ -21,6 +21,7 @@ import numpy as np
 from .cluster import Clusters
 from .hierarchy import Hierarchy
 from .linking import Links
+from .parallel import map_chunks
 
 TOLERANCE = 1e-11
 # the refinement rounds steer by changes of ~1e-3: their solves stop here (radiosity starting
@@ -140,46 +141,70 @@ def _cg(apply_m, diag, rhs, x0, check=None, tolerance=TOLERANCE):
 
 
 def solve_radiosity(t: Transport, rho: np.ndarray, emitted: np.ndarray, guess=None, check=None,
-                    tolerance=TOLERANCE):
+                    tolerance=TOLERANCE, threads: int = 1):
     """B (n, C) from emitted radiosity E (n, C) and reflectance rho (n, C) on leaf patches."""
-    out = emitted.copy()
-    stats = []
-    for c in range(emitted.shape[1]):
-        unknown = rho[:, c] > 0
-        d = np.where(unknown, t.area_leaf / np.where(unknown, rho[:, c], 1.0), 1.0)
-
-        def apply_m(x, unknown=unknown, d=d):
-            xu = np.where(unknown, x, 0.0)
-            return np.where(unknown, d * xu - t.apply(xu), 0.0)
-
-        fixed = np.where(unknown, 0.0, emitted[:, c])
-        rhs = np.where(unknown, d * emitted[:, c] + t.apply(fixed), 0.0)
-        x0 = np.where(unknown, guess[:, c] if guess is not None else emitted[:, c], 0.0)
-        x, it, res = _cg(apply_m, d, rhs, x0, check, tolerance)
-        out[:, c] = np.where(unknown, x, emitted[:, c])
-        stats.append((it, res))
-    return out, stats
+    return solve_dual(t, rho, emitted, None, guess, None, check, tolerance, threads)[:2]
 
 
 def solve_importance(t: Transport, rho: np.ndarray, detector: np.ndarray, guess=None, check=None,
-                     tolerance=TOLERANCE):
+                     tolerance=TOLERANCE, threads: int = 1):
     """Psi (n, C) from detector values R (n,) on leaf patches: L^T Psi = R per channel
     (guess: Psi solved on the same hierarchy to a looser tolerance)."""
-    n, channels = rho.shape
-    out = np.zeros((n, channels))
-    stats = []
-    for c in range(channels):
-        unknown = rho[:, c] > 0
-        d = np.where(unknown, t.area_leaf / np.where(unknown, rho[:, c], 1.0), 1.0)
+    return solve_dual(t, rho, None, detector, None, guess, check, tolerance, threads)[2:]
 
-        def apply_m(x, unknown=unknown, d=d):
-            xu = np.where(unknown, x, 0.0)
-            return np.where(unknown, d * xu - t.apply(xu), 0.0)
 
-        rhs = np.where(unknown, detector, 0.0)
-        w0 = rhs / d if guess is None else np.where(unknown, guess[:, c] / d, 0.0)
-        w, it, res = _cg(apply_m, d, rhs, w0, check, tolerance)
-        w = np.where(unknown, w, 0.0)
-        out[:, c] = np.where(unknown, d * w, detector + t.apply(w))
-        stats.append((it, res))
-    return out, stats
+def solve_dual(t: Transport, rho, emitted, detector, guess_b=None, guess_psi=None, check=None, tolerance=TOLERANCE,
+               threads: int = 1):
+    """(B, B's stats, Psi, Psi's stats): radiosity from emitted (n, C) and importance from
+    detector (n,), either None to skip; every channel of both is one CG, run on `threads`."""
+    channels = rho.shape[1]
+    tasks = ([("b", c) for c in range(channels)] if emitted is not None else []) + \
+        ([("psi", c) for c in range(channels)] if detector is not None else [])
+
+    def run(k, task, _gen):
+        kind, c = task
+        if kind == "b":
+            return _radiosity_channel(t, rho[:, c], emitted[:, c], None if guess_b is None else guess_b[:, c],
+                                      check, tolerance)
+        return _importance_channel(t, rho[:, c], detector, None if guess_psi is None else guess_psi[:, c],
+                                   check, tolerance)
+
+    done = map_chunks(run, tasks, None, threads)
+    b = psi = None
+    if emitted is not None:
+        b = np.stack([x for x, _ in done[:channels]], 1)
+    if detector is not None:
+        psi = np.stack([x for x, _ in done[-channels:]], 1)
+    stats_b = [s for (kind, _), (_, s) in zip(tasks, done) if kind == "b"]
+    stats_p = [s for (kind, _), (_, s) in zip(tasks, done) if kind == "psi"]
+    return b, stats_b, psi, stats_p
+
+
+def _system(t: Transport, rho_c):
+    """The unknowns (rho > 0), the diagonal A / rho and M x for one channel."""
+    unknown = rho_c > 0
+    d = np.where(unknown, t.area_leaf / np.where(unknown, rho_c, 1.0), 1.0)
+
+    def apply_m(x):
+        xu = np.where(unknown, x, 0.0)
+        return np.where(unknown, d * xu - t.apply(xu), 0.0)
+
+    return unknown, d, apply_m
+
+
+def _radiosity_channel(t, rho_c, emitted_c, guess_c, check, tolerance):
+    unknown, d, apply_m = _system(t, rho_c)
+    fixed = np.where(unknown, 0.0, emitted_c)
+    rhs = np.where(unknown, d * emitted_c + t.apply(fixed), 0.0)
+    x0 = np.where(unknown, guess_c if guess_c is not None else emitted_c, 0.0)
+    x, it, res = _cg(apply_m, d, rhs, x0, check, tolerance)
+    return np.where(unknown, x, emitted_c), (it, res)
+
+
+def _importance_channel(t, rho_c, detector, guess_c, check, tolerance):
+    unknown, d, apply_m = _system(t, rho_c)
+    rhs = np.where(unknown, detector, 0.0)
+    w0 = rhs / d if guess_c is None else np.where(unknown, guess_c / d, 0.0)
+    w, it, res = _cg(apply_m, d, rhs, w0, check, tolerance)
+    w = np.where(unknown, w, 0.0)
+    return np.where(unknown, d * w, detector + t.apply(w)), (it, res)

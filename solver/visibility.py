@@ -7,6 +7,8 @@ equally robust.
 """
 from __future__ import annotations
 
+import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -29,19 +31,40 @@ class RayCaster:
         self.threads = max(1, int(threads))
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self.rays_cast = 0
-        self.seconds = 0.0  # wall time spent inside embree calls
+        self.seconds = 0.0  # wall time during which an embree call was running (from any thread)
+        self._count_lock = threading.Lock()
+        self._active = 0
+        self._since = 0.0
         self.offset = SURFACE_OFFSET * self.diagonal  # metres
+
+    def _begin(self, n):
+        with self._count_lock:
+            self.rays_cast += n
+            if self._active == 0:
+                self._since = time.perf_counter()
+            self._active += 1
+
+    def _end(self):
+        with self._count_lock:
+            self._active -= 1
+            if self._active == 0:
+                self.seconds += time.perf_counter() - self._since
 
     def _run(self, origins, dirs, dists, query):
         """Normalised float32 rays, split over the threads (embree releases the GIL)."""
-        import time
-
         n = len(origins)
-        self.rays_cast += n
-        t0 = time.perf_counter()
         out = np.empty(n, dtype=np.int32)
         if n == 0:
             return out
+        self._begin(n)
+        try:
+            self._cast(origins, dirs, dists, query, out)
+        finally:
+            self._end()
+        return out
+
+    def _cast(self, origins, dirs, dists, query, out):
+        n = len(origins)
         o = ((origins - self.centre) / self.diagonal).astype(np.float32)
         d = dirs.astype(np.float32)
         t = None if dists is None else (dists / self.diagonal).astype(np.float32)
@@ -60,8 +83,6 @@ class RayCaster:
                 step = -(-n // self.threads)
                 chunks = [(a, min(a + step, n)) for a in range(0, n, step)]
             list(self._pool.map(lambda ab: work(*ab), chunks))
-        self.seconds += time.perf_counter() - t0
-        return out
 
     def visible(self, origins: np.ndarray, targets: np.ndarray, origin_normals=None, target_normals=None):
         """(N,) bool: is the open segment origin->target free of geometry?
@@ -88,11 +109,8 @@ class RayCaster:
 
     def first_hit(self, origins: np.ndarray, dirs: np.ndarray, tnear: float = 0.0):
         """Closest hits: (triangle index or -1, distance in metres, barycentric u, v)."""
-        import time
-
         n = len(origins)
-        self.rays_cast += n
-        t0 = time.perf_counter()
+        self._begin(n)
         o = ((origins + dirs * tnear - self.centre) / self.diagonal).astype(np.float32)
         d = dirs.astype(np.float32)
         prim = np.empty(n, np.int32)
@@ -109,12 +127,14 @@ class RayCaster:
 
         step = max(1, min(BATCH, -(-n // self.threads)))
         chunks = [(a, min(a + step, n)) for a in range(0, n, step)]
-        if self._pool is None:
-            for c in chunks:
-                work(*c)
-        else:
-            list(self._pool.map(lambda ab: work(*ab), chunks))
-        self.seconds += time.perf_counter() - t0
+        try:
+            if self._pool is None:
+                for c in chunks:
+                    work(*c)
+            else:
+                list(self._pool.map(lambda ab: work(*ab), chunks))
+        finally:
+            self._end()
         return prim, tfar * self.diagonal + tnear, u, v
 
     def close(self):
