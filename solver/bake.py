@@ -513,6 +513,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         cut = False
         for rnd in range(MAX_ROUNDS + 1):
             t = Transport(h, links, clusters)
+            t.threads = caster.threads
             leaves = t.leaves
             root = h.root[leaves]
             rho = np.repeat(rho_c[root], 2, axis=0)

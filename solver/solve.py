@@ -28,6 +28,7 @@ TOLERANCE = 1e-11
 # from the round before), and the last round's are polished to TOLERANCE
 ROUND_TOLERANCE = 1e-8
 MAX_ITERATIONS = 20000
+PARALLEL_LINKS = 100_000  # links from which a matvec's two directions take a thread each
 
 
 class Transport:
@@ -57,6 +58,7 @@ class Transport:
         self.root_patch = np.repeat(2 * h.root[self.leaves], 2) + np.tile([0, 1], len(self.leaves))
         self.root_of_node = np.repeat(2 * h.root, 2) + np.tile([0, 1], len(h))
         self.scale = None  # (n,) closure scaling of both ends of the transport (bake._closure)
+        self.threads = 1  # for gather's two directions
 
     def _up(self, node_sums: np.ndarray) -> np.ndarray:
         """Sums over element patches -> the same sums over clusters."""
@@ -80,10 +82,17 @@ class Transport:
         return np.concatenate([el, cl])
 
     def gather(self, x: np.ndarray) -> np.ndarray:
-        """Irradiance-like flux per patch (n_nodes,): sum over links of G * pulled x."""
+        """Irradiance-like flux per patch (n_nodes,): sum over links of G * pulled x (the two
+        directions on two threads when there are many links; the same sums either way)."""
         xb = self.pull(x)
-        return (np.bincount(self.pi, weights=self.G * xb[self.pj], minlength=self.n_nodes)
-                + np.bincount(self.pj, weights=self.G * xb[self.pi], minlength=self.n_nodes))
+
+        def one_way(_, ends, _gen):
+            to, src = ends
+            return np.bincount(to, weights=self.G * xb[src], minlength=self.n_nodes)
+
+        threads = self.threads if len(self.G) >= PARALLEL_LINKS else 1
+        there, back = map_chunks(one_way, [(self.pi, self.pj), (self.pj, self.pi)], None, threads)
+        return there + back
 
     def push(self, flux: np.ndarray) -> np.ndarray:
         """Flux received by nodes (n_nodes,) -> irradiance at the leaves (n,)."""

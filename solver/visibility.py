@@ -94,9 +94,11 @@ class RayCaster:
         o = origins if origin_normals is None else origins + origin_normals * self.offset
         t = targets if target_normals is None else targets + target_normals * self.offset
         d = t - o
-        dist = np.linalg.norm(d, axis=1)
+        dist = np.sqrt(np.einsum("nc,nc->n", d, d))
         ok = dist > 3 * self.offset
-        dirs = np.where(ok[:, None], d / np.maximum(dist, 1e-300)[:, None], np.array([0.0, 0.0, 1.0]))
+        dirs = d * (1.0 / np.maximum(dist, 1e-300))[:, None]
+        if not ok.all():
+            dirs[~ok] = (0.0, 0.0, 1.0)
         tmax = np.maximum(dist - self.offset, 0.0)
         hit = self._run(o, dirs, tmax, "OCCLUDED")
         return (hit < 0) | ~ok
