@@ -633,6 +633,9 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                                      residual=max([x[1] for x in stats_b + stats_p], default=0.0))
         report.iterations[-1]["cg_iterations"] += [x[0] for x in stats_b] + [x[0] for x in stats_p]
         report.add_stage("refine")
+        # the links are not needed past here: the gather's peak is then its own
+        t.finish(b)
+        n_links, links, err, keep, new = len(links), None, None, None, None
 
         # final gather at the bake points
         rep.status("gather", f"final gather at {len(points.positions)} points", 0.7)
@@ -645,7 +648,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         report.add_stage("gather")
     finally:
         caster.close()
-    report.finish(caster, h, links)
+    report.finish(caster, h, n_links)
     rep.emit("DONE", "done", f"baked {len(points.positions)} points in {report.total_seconds():.2f} s", 1.0)
     report.warnings = list(rep.warnings)
     solution = Solution(world_scene, settings, v, tris_all, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct,
@@ -848,7 +851,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         irr[g] = gathered_at_edges(g, rng, lambda f: rep.progress("gather", 0.7 + 0.25 * f), count=True)
     s = np.flatnonzero(~gather)
     if len(s):
-        h_leaf = t.irradiance(b) + direct[t.leaves].reshape(-1, channels)
+        h_leaf = t.solved_irradiance + direct[t.leaves].reshape(-1, channels)
         irr[s] = h_leaf[leaf_patch[s]]
     irr = np.maximum(irr, 0.0)
 

@@ -42,14 +42,14 @@ class RunReport:
         fields["seconds"] = self.elapsed()
         self.iterations.append(fields)
 
-    def finish(self, caster, h, links):
+    def finish(self, caster, h, n_links: int):
         last = self.iterations[-1] if self.iterations else {}
         seconds = self.elapsed()
         self.totals = {
             "seconds": seconds,
             "elements": int(len(h)),
             "leaves": int(last.get("leaves", 0)),
-            "links": int(len(links)),
+            "links": int(n_links),
             "rays": int(caster.rays_cast),
             "ray_seconds": float(caster.seconds),
             "rays_per_second": float(caster.rays_cast / caster.seconds) if caster.seconds > 0 else 0.0,

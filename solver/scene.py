@@ -129,7 +129,7 @@ class Settings:
     max_links: int = 0  # link budget (links take most of the memory); 0 = from the memory available
     time_limit: float = 0.0  # seconds for refinement, 0 = none
     seed: int = 0  # all sampling is deterministic given the seed
-    threads: int = 2  # ray-casting threads
+    threads: int = 2  # threads for ray casting and the chunks of numpy work (solver.parallel)
 
 
 def _shape(name, a, shape, kind="f"):

@@ -111,6 +111,13 @@ class Transport:
         """(n, C) irradiance at leaf patches from radiosity b (n, C)."""
         return self.apply_each(b) / np.maximum(self.area_leaf, 1e-300)[:, None]
 
+    def finish(self, b: np.ndarray):
+        """After the last solve: keep the leaves' irradiance from the solution b (n, C) as
+        ``solved_irradiance`` and drop the link arrays, the bake's largest (24 bytes a link,
+        0.5 GB at 22M links), which the final gather and later gathers do not need."""
+        self.solved_irradiance = self.irradiance(b)
+        self.pi = self.pj = self.G = None
+
     def apply_each(self, b: np.ndarray) -> np.ndarray:
         return np.stack([self.apply(b[:, c]) for c in range(b.shape[1])], 1)
 
