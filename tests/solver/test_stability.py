@@ -198,6 +198,28 @@ def test_scale_invariance_millimetre_and_ten_kilometre():
             assert rel.max() < 1e-9, f"scale {scale}: max relative difference {rel.max():.3g}"
 
 
+def test_thread_count_does_not_change_the_bake(monkeypatch):
+    """One seed, one bake: with 1, 2 and 3 threads the lit room (importance, point and area
+    lights) bakes the same elements, links and values bit for bit. Chunks draw from generators
+    seeded before any runs and their results are taken in order (solver.parallel); the chunk
+    sizes are made small here so that link pairs, light points and the gather's parts all come
+    in several chunks even in this small room."""
+    import solver.lights
+    import solver.linking
+
+    monkeypatch.setattr(solver.linking, "PAIR_CHUNK", 64)
+    monkeypatch.setattr(solver.lights, "CHUNK_RAYS", 64)
+    monkeypatch.setattr(solver.lights, "MIN_CHUNK", 8)
+    s = lit_room_with_lights(1.0)
+    pts = centroid_points(s)
+    runs = [bake(s, pts, Settings(use_importance=True, error_threshold=0.05, threads=k)) for k in (1, 2, 3)]
+    assert runs[0].combined.min() > 0
+    for r in runs[1:]:
+        assert r.report["totals"]["elements"] == runs[0].report["totals"]["elements"]
+        assert r.report["totals"]["links"] == runs[0].report["totals"]["links"]
+        np.testing.assert_array_equal(r.combined, runs[0].combined)
+
+
 def test_frame_is_translation_safe_far_from_the_origin():
     """A room 1e6 m from the origin (a georeferenced model): embree traces in float32, so
     without centring a 1 m room there would be resolved to 6 cm. In its frame it bakes what
