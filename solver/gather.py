@@ -156,9 +156,7 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
         shot = first_shot(k) if first_shot is not None else None
         for a in range(bounds[k], bounds[k + 1], POINT_BLOCK):
             _gather_block(np.arange(a, min(bounds[k + 1], a + POINT_BLOCK)), pts, nrm, h, b_node, bright, caster,
-                          gen, clusters, flux_table, found, shot, out)
-            if reporter is not None:
-                reporter.check()
+                          gen, clusters, flux_table, found, shot, out, reporter)
         return found
 
     done = map_chunks(part, parts, rng, caster.threads,
@@ -174,8 +172,9 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
 
 
 def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rng, clusters, flux_table, touches,
-                  first_shot, out):
-    """gather_irradiance for the points idx (a contiguous run), added to out[idx]."""
+                  first_shot, out, reporter=None):
+    """gather_irradiance for the points idx (a contiguous run), added to out[idx]; checks for
+    cancellation at every level of the traversal (a block of points near clutter takes ~0.3 s)."""
     a = int(idx[0])
     size = h.size
     if clusters is None:
@@ -192,6 +191,8 @@ def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rn
     depth = np.zeros(len(e_id), dtype=np.int8)
     first = True
     while len(p_id):
+        if reporter is not None:
+            reporter.check()
         p, n = points[p_id], normals[p_id]
         rel = tri - p[:, None, :]
         h_corner = np.einsum("nkc,nc->nk", rel, n)
