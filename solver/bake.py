@@ -628,7 +628,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         # the rounds' solves stopped at ROUND_TOLERANCE: polish the last one (its response pair
         # is the report's, equal to 1e-6)
         # (importance from its own loose solution on this hierarchy, not from the round before)
-        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check, caster.threads, psi)
+        b, psi, stats_b, stats_p, resp_rb, resp_epsi = _dual_solve(t, rho, emitted, r, b, TOLERANCE, rep.check,
+                                                                   caster.threads, psi)
         report.iterations[-1].update(response_rb=resp_rb, response_epsi=resp_epsi,
                                      residual=max([x[1] for x in stats_b + stats_p], default=0.0))
         report.iterations[-1]["cg_iterations"] += [x[0] for x in stats_b] + [x[0] for x in stats_p]

@@ -17,7 +17,7 @@ from .cluster import Clusters
 from .corners import NEAR_EDGE, TOUCH, touching
 from .formfactor import point_polygon
 from .hierarchy import Hierarchy, barycentric, children_of, sample_triangles
-from .parallel import map_chunks, spans
+from .parallel import map_chunks
 
 NEAR = 0.5  # open an element whose size exceeds this fraction of its distance
 MAX_VIRTUAL_DEPTH = 4  # extra splits of a partly visible leaf (4**4 sub-triangles)

@@ -51,7 +51,7 @@ def children_of(tri: np.ndarray) -> np.ndarray:
 def sample_triangles(tri: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """(N,3,3) -> (N, count, 3) uniform points, stratified over `count` strata when count is 4**k."""
     u = rng.random((len(tri), count, 2))
-    u = np.abs((u[..., 0] + u[..., 1] > 1)[..., None] - u)  # fold the square onto the triangle (1 - u past the diagonal)
+    u = np.abs((u[..., 0] + u[..., 1] > 1)[..., None] - u)  # fold onto the triangle: 1 - u past the diagonal
     if count == 1:  # barycentric weights: a third of the time of the broadcast below
         w = np.empty((len(tri), 3))
         w[:, 1:] = u[:, 0]
