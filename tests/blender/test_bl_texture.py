@@ -294,12 +294,12 @@ def test_texture_bakes_gather_where_no_camera_looks(fresh):
 
 SLOW = pytest.mark.skipif(
     not os.environ.get("RADIOSITY_SLOW_TESTS"),
-    reason="slow (seven 256^2 lightmaps: ~70k gathered points and their partners at edges plus the solve, ~6 min "
-           "on two cores); run `make test-lightmaps`. Measured 2026-12-18 09:02 UTC at error 0.05: 1.49 % "
-           "noise-corrected relative RMS (raw 9.46 %, the 2 x 128-spp reference's own noise 9.34 %; floor 1.98 %, "
-           "ceiling 1.86 %, short block 1.63 %, the others 0.8-1.5 %; 344 s) against the 2 % bar: met. Earlier today "
+    reason="slow (seven 256^2 lightmaps: ~70k gathered points and their partners at edges plus the solve, ~3 min "
+           "on two cores); run `make test-lightmaps`. Measured 2026-12-19 01:15 UTC at error 0.05: 1.31 % "
+           "noise-corrected relative RMS (raw 9.50 %, the 2 x 128-spp reference's own noise 9.41 %; floor 1.81 %, "
+           "ceiling 1.78 %, tall block 1.60 %, the others 0-1.3 %; 156 s) against the 2 % bar: met. On 2026-12-18 "
            "2.59 % (whole-texel boxes), 2.07 % (Cycles' half-texel footprint), 1.91 % (first-shot pieces), 1.49 % "
-           "(points near a concave edge coupled)")
+           "(points near a concave edge coupled; 344 s on one core)")
 
 
 @SLOW
