@@ -21,6 +21,8 @@ def parser():
     p.add_argument("--time-limit", type=float, default=None, metavar="S", help="refinement seconds, 0 = none")
     p.add_argument("--max-elements", type=int, default=None)
     p.add_argument("--max-links", type=int, default=None)
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="threads for ray casting and the solver's array work, 0 = all cores")
     p.add_argument("--selection", choices=["selected", "all"], default=None)
     p.add_argument("--attribute", default=None, help="colour attribute name (default: the scene setting)")
     p.add_argument("--domain", choices=["point", "corner"], default=None)
@@ -60,6 +62,8 @@ def apply_args(props, args):
         props.max_elements = args.max_elements
     if args.max_links is not None:
         props.max_links = args.max_links
+    if args.threads is not None:
+        props.threads = args.threads
     if args.selection:
         props.selection = args.selection.upper()
     if args.attribute:
@@ -95,6 +99,7 @@ def invalid(args) -> str | None:
               ("--time-limit", args.time_limit, lambda x: x >= 0, "seconds >= 0 (0 = no limit)"),
               ("--max-elements", args.max_elements, lambda x: x >= 1, "a whole number >= 1"),
               ("--max-links", args.max_links, lambda x: x >= 0, "a whole number >= 0 (0 = from memory)"),
+              ("--threads", args.threads, lambda x: 0 <= x <= 1024, "a whole number in [0, 1024] (0 = all cores)"),
               ("--size/--texture-size", args.texture_size, lambda x: 8 <= x <= 8192, "pixels in [8, 8192]"),
               ("--margin", args.margin, lambda x: 0 <= x <= 64, "texels in [0, 64]")]
     for flag, value, ok, want in checks:

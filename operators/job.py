@@ -209,7 +209,8 @@ def _prepare(context, props) -> BakeJob:
     settings = solver.Settings(use_importance=use_importance, gather_unseen=gather_unseen,
                                error_threshold=float(props.error_threshold),
                                max_elements=int(props.max_elements),
-                               max_links=int(props.max_links), time_limit=float(props.time_limit))
+                               max_links=int(props.max_links), time_limit=float(props.time_limit),
+                               threads=int(props.threads) or (os.cpu_count() or 2))
     info = {
         "target": props.target, "quantity": props.quantity, "attribute": name, "domain": props.domain,
         "texture_margin": props.texture_margin,

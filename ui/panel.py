@@ -64,6 +64,7 @@ class RENDER_PT_radiosity_bake(bpy.types.Panel):
         col.prop(s, "max_elements")
         col.prop(s, "max_links")
         col.prop(s, "time_limit")
+        col.prop(s, "threads")
         col.prop(s, "report_path")
 
         layout.operator("radiosity.bake", icon="RENDER_STILL")

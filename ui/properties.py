@@ -78,6 +78,9 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                        "available when the bake starts")
     time_limit: FloatProperty(name="Time Limit", default=0.0, min=0.0, unit="TIME_ABSOLUTE",
                               description="Seconds for refinement, 0 = no limit")
+    threads: IntProperty(name="Threads", default=0, min=0, max=1024,
+                         description="Threads for ray casting and the solver's array work; 0 = all the "
+                                     "machine's cores. The bake is the same for any number")
     attribute_name: StringProperty(name="Attribute", default="Radiosity",
                                    description="Name of the colour attribute written")
     domain: EnumProperty(

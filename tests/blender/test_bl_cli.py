@@ -1,5 +1,6 @@
 """The ``radiosity_bake`` CLI command, called as Blender would: handler(argv) -> exit code."""
 import json
+import os
 
 import bpy
 import pytest
@@ -43,6 +44,22 @@ def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys, tmp_p
     summary = json.loads(report.read_text())["summary"]
     assert bpy.context.scene.radiosity.gather_unseen and summary["gather_unseen"]
     assert not any("no camera sees" in str(x) for x in summary["skipped"]), summary["skipped"]
+
+
+def test_cli_threads(fresh, handler, capsys, tmp_path):
+    """--threads reaches the solver (its report's settings); 0, the default, is all the cores;
+    out of range is a one-line error before any work."""
+    cornell()
+    report = tmp_path / "report.json"
+    assert handler(["--error", "0.3", "--max-elements", "400", "--quiet", "--threads", "1",
+                    "--report", str(report)]) == 0
+    assert json.loads(report.read_text())["solver"]["settings"]["threads"] == 1
+    assert handler(["--error", "0.3", "--max-elements", "400", "--quiet", "--threads", "0",
+                    "--report", str(report)]) == 0
+    assert json.loads(report.read_text())["solver"]["settings"]["threads"] == (os.cpu_count() or 2)
+    capsys.readouterr()
+    assert handler(["--threads", "-2"]) == 1
+    assert "--threads must be a whole number in [0, 1024]" in capsys.readouterr().err
 
 
 def test_cli_failure_is_one_line_and_nonzero(fresh, handler, capsys):

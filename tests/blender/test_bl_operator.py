@@ -238,7 +238,7 @@ def test_panel_draws_settings_and_last_bake_figures(fresh):
         layout = _Layout(log)
 
     panel.draw(Self(), bpy.context)
-    for prop in ("target", "quantity", "use_importance", "gather_unseen", "error_threshold", "max_elements", "time_limit",
+    for prop in ("target", "quantity", "use_importance", "gather_unseen", "error_threshold", "max_elements", "time_limit", "threads",
                  "attribute_name", "domain", "report_path"):
         assert prop in log
     for label in ("Time", "Elements", "Links", "Rays", "Estimated error", "Detector response"):
