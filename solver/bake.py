@@ -697,7 +697,7 @@ def _first_shot(h, kept_to_all, rho_all, emit_all, lights, env, caster, rng, cha
 
 class _FirstShotCache:
     """(3, C) values for some of n patches: a slot per patch, values in a growing array (a
-    dense (n, 3, C) array per part would be 8 x 29 MB at 200k elements)."""
+    dense (n, 3, C) array per part would be 4 x 29 MB at 200k elements)."""
 
     def __init__(self, n, channels, rng):
         self.slot = np.full(n, -1, dtype=np.int32)
