@@ -228,7 +228,7 @@ def _face_ends(v, tris):
     return ~continues.reshape(-1, 3)
 
 
-def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
+def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
     """(n,) symmetric scaling d of the transport, S -> D S D, so that each leaf patch's form
     factors sum to 1 - (its escaping fraction).
 
@@ -236,15 +236,18 @@ def _closure(t: Transport, escape: np.ndarray) -> np.ndarray:
     rho = 0.999 an excess of 1e-3 would double B. Scaling both sides of every link keeps the
     operator symmetric (so the solve stays SPD and exactly adjoint) and, because its columns
     then close too, conserves energy: a closed box holds emitted / (1 - rho) exactly
-    (symmetric Sinkhorn-Knopp iteration).
+    (symmetric Sinkhorn-Knopp iteration). It converges linearly, so a refinement round starts
+    from the round before's scaling (start: a new leaf takes its parent's); rows held at
+    CLOSURE_LIMIT that still want more are left out of the convergence test.
     """
     target = np.clip(1.0 - escape, 0.0, 1.0)
-    d = np.ones(t.n)
+    d = np.ones(t.n) if start is None else start.copy()
     for _ in range(CLOSURE_ITERATIONS):
         rows = d * t.push(t.gather(d))
         ratio = np.where(rows > 1e-12, target / np.maximum(rows, 1e-12), 1.0)
+        free = (d < CLOSURE_LIMIT) | (ratio < 1)
         d = np.clip(d * np.sqrt(ratio), 0.0, CLOSURE_LIMIT)
-        if np.abs(ratio - 1).max() < CLOSURE_TOLERANCE:
+        if np.abs(ratio - 1)[free].max(initial=0.0) < CLOSURE_TOLERANCE:
             break
     return d
 
@@ -504,6 +507,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             return where[h.locate(root_ids, bary)]
 
         b_node_prev = None
+        scale_prev = None  # (elements, 2) the round before's closure scaling of each leaf side
         point_change = []  # per round: the change it made at the bake points (reported)
         bake_in_view = None if in_view is None else in_view[2 * bake_root + bake_side]
         eps = None
@@ -518,7 +522,13 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             root = h.root[leaves]
             rho = np.repeat(rho_c[root], 2, axis=0)
             emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
-            t.scale = _closure(t, escape[leaves].reshape(-1))
+            start = None
+            if scale_prev is not None:  # new leaves start from the parent they were split from
+                was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
+                start = scale_prev[was].reshape(-1)
+            t.scale = _closure(t, escape[leaves].reshape(-1), start)
+            scale_prev = np.ones((len(h), 2))
+            scale_prev[leaves] = t.scale.reshape(-1, 2)
             r = None
             if hits is not None:
                 pos = np.full(len(h), -1)

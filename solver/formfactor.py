@@ -151,7 +151,9 @@ def point_polygon(points: np.ndarray, normals: np.ndarray, poly: np.ndarray) -> 
         xr, yr, zr, hr = x[:, rest], y[:, rest], z[:, rest], height[:, rest]
         # a vertex at the point itself (contact) is dropped by the general path, whose contour
         # then jumps from its neighbour to its neighbour; so are crossings at the point
-        span = np.sqrt(((poly[rest] - poly[rest].mean(axis=1, keepdims=True)) ** 2).sum(axis=2)).max(axis=1)
+        # (the polygon's span, from the point-relative vertices already laid out per coordinate)
+        dx, dy, dz = (c - c.mean(axis=0) for c in (xr, yr, zr))
+        span = np.sqrt((dx * dx + dy * dy + dz * dz).max(axis=0))
         tiny = 1e3 * _DEGENERATE * np.maximum(span, 1e-300)
         f, ok, closest = _clipped_convex(xr, yr, zr, hr, tuple(c[rest] for c in n))
         near = (np.sqrt(xr * xr + yr * yr + zr * zr) <= tiny).any(axis=0) | (closest <= tiny)

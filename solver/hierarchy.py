@@ -51,18 +51,20 @@ def children_of(tri: np.ndarray) -> np.ndarray:
 def sample_triangles(tri: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """(N,3,3) -> (N, count, 3) uniform points, stratified over `count` strata when count is 4**k."""
     u = rng.random((len(tri), count, 2))
-    u = np.abs((u[..., 0] + u[..., 1] > 1)[..., None] - u)  # fold onto the triangle: 1 - u past the diagonal
+    u0, u1 = u[..., 0], u[..., 1]
+    past = u0 + u1 > 1  # fold onto the triangle: 1 - u past the diagonal
+    a, b = np.where(past, 1.0 - u0, u0), np.where(past, 1.0 - u1, u1)
     if count == 1:  # barycentric weights: a third of the time of the broadcast below
         w = np.empty((len(tri), 3))
-        w[:, 1:] = u[:, 0]
-        w[:, 0] = 1.0 - u[:, 0, 0] - u[:, 0, 1]
+        w[:, 1], w[:, 2] = a[:, 0], b[:, 0]
+        w[:, 0] = 1.0 - a[:, 0] - b[:, 0]
         return np.einsum("nk,nkc->nc", w, tri)[:, None]
     sub = _strata(count)
     if sub is not None:  # the sample of stratum s goes into the s-th sub-triangle
-        o = sub[:, 0]
-        u = o + u[..., :1] * (sub[:, 1] - o) + u[..., 1:] * (sub[:, 2] - o)
+        o, e1, e2 = sub[:, 0], sub[:, 1] - sub[:, 0], sub[:, 2] - sub[:, 0]
+        a, b = o[:, 0] + a * e1[:, 0] + b * e2[:, 0], o[:, 1] + a * e1[:, 1] + b * e2[:, 1]
     v0 = tri[:, None, 0]
-    return v0 + u[..., :1] * (tri[:, None, 1] - v0) + u[..., 1:] * (tri[:, None, 2] - v0)
+    return v0 + a[..., None] * (tri[:, None, 1] - v0) + b[..., None] * (tri[:, None, 2] - v0)
 
 
 @lru_cache(maxsize=None)

@@ -62,3 +62,29 @@ def test_closure_of_a_cube(monkeypatch):
     face = s.triangle_face
     per_face = np.bincount(face, rows * h.area) / np.bincount(face, h.area)
     assert np.abs(per_face - 1).max() < 1e-3
+
+
+def test_closure_scaling_closes_rows_and_resumes_from_a_start():
+    """bake._closure scales a closed box's transport so every patch's form factors sum to 1
+    (within 1e-6: the Sinkhorn iteration's CLOSURE_TOLERANCE is 1e-7, and a closed box has no
+    rows held at CLOSURE_LIMIT), and a refinement round that starts from the result it
+    already has stops at once with the same scaling (the warm start between rounds)."""
+    from solver.bake import _closure
+
+    s = Builder().box((0, 0, 0), (1, 1, 1), n=2).scene()
+    h = Hierarchy(s.vertices[s.triangles])
+    caster = RayCaster(s.vertices, s.triangles)
+    cl = cluster.build_clusters(h)
+    links, _ = initial_links(h, cl, caster, np.random.default_rng(0))
+    t = Transport(h, links, cl)
+    closed = np.zeros(t.n)
+    d = _closure(t, closed)
+    rows = d * t.push(t.gather(d))
+    inner = rows[0::2]  # the box's inside; the outside sides see nothing and stay unscaled
+    assert np.abs(inner - 1).max() < 1e-6
+    calls = []
+    gather = t.gather
+    t.gather = lambda x: calls.append(1) or gather(x)
+    again = _closure(t, closed, d)
+    assert len(calls) <= 2
+    assert np.abs(again - d).max() < 1e-6
