@@ -34,7 +34,7 @@ CHANGE_TO_ERROR = 3.0
 EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off an edge where its face ends
 FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
-MIN_GROWTH = 1.2  # a round must grow leaves + links by this factor before its change counts
+MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change scaled up to it
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
@@ -581,7 +581,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             # the change estimate means something only after a round that refined enough
             # (or after one a budget cut short: at 48.6k triangles the element budget held
             # rounds below that growth, and ten more rounds met the threshold in 70 % of the bake)
-            if rnd > 0 and (grew >= MIN_GROWTH or cut) and est <= settings.error_threshold:
+            # (a round that grew less counts with its change scaled up to a round of MIN_GROWTH:
+            # at a loose threshold a small round is enough, e.g. the Cornell box at 0.2 after one)
+            stretch = 1.0 if cut else max((MIN_GROWTH - 1) / max(grew - 1, 1e-9), 1.0)
+            if rnd > 0 and est * stretch <= settings.error_threshold:
                 break
             if rnd == MAX_ROUNDS:
                 report.stop_reason = "round limit reached"

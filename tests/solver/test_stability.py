@@ -613,6 +613,25 @@ def test_the_element_budget_is_used_and_named_only_when_reached():
     assert loose.report["totals"]["elements"] < 3000
 
 
+def test_a_loose_threshold_stops_after_a_small_round():
+    """A round that grew the work (leaves + links) by less than MIN_GROWTH counts with its
+    change scaled up to one that grew by MIN_GROWTH: this room's first round grows it 1.19x and
+    changes the solution by 7 %, so at a threshold of 0.5 (scaled: 7.7 %) the bake stops there,
+    and at 0.05 it refines on (before, every threshold took at least two rounds here)."""
+    import sys
+
+    growth = sys.modules["solver.bake"].MIN_GROWTH
+    s = lit_room(n=4).scene()
+    pts = centroid_points(s)
+    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.5))
+    it = loose.report["iterations"]
+    assert len(it) == 2 and loose.report["stop_reason"] == "error threshold reached"
+    grew = (it[1]["leaves"] + it[1]["links"]) / (it[0]["leaves"] + it[0]["links"])
+    assert 1.0 < grew < growth
+    tight = bake(s, pts, Settings(use_importance=False, error_threshold=0.05))
+    assert len(tight.report["iterations"]) > 2
+
+
 def test_the_round_limit_is_its_own_stop_reason(monkeypatch):
     """Refinement that runs out of rounds before its estimate meets the threshold must not
     report "error threshold reached" (it did). The limit is lowered to 2 rounds so that a
