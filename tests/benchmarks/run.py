@@ -374,6 +374,24 @@ def machine():
             "load_at_start": [round(x, 2) for x in load]}
 
 
+def cpu_ticks():
+    """(steal, total) clock ticks of all CPUs since boot from /proc/stat, or None: the share the
+    hypervisor stole over a run is how far its timings can be trusted (18 % of one run's
+    ticks on 2026-12-21 doubled our bakes' times and not the path tracer's)."""
+    try:
+        with open("/proc/stat") as f:
+            ticks = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (ticks[7] if len(ticks) > 7 else 0), sum(ticks[:8])
+
+
+def stolen_share(start, now) -> str:
+    if start is None or now is None or now[1] <= start[1]:
+        return "unknown"
+    return f"{100.0 * (now[0] - start[0]) / (now[1] - start[1]):.1f} %"
+
+
 def update_docs(md_path, block):
     begin, end = "<!-- bench:begin -->", "<!-- bench:end -->"
     text = open(md_path).read() if os.path.exists(md_path) else f"# Benchmarks\n\n{begin}\n{end}\n"
@@ -443,6 +461,7 @@ def main(argv=None):
     timeout = args.timeout
     started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     mach = machine()
+    ticks_at_start = cpu_ticks()
     print(f"bench: {len(names)} scenes, budget {budget:g} s per method, thresholds {thresholds}, spp {samples}; "
           f"{mach['nproc']} x {mach['cpu']}, load {mach['load_at_start']}", flush=True)
     results = []
@@ -461,7 +480,8 @@ def main(argv=None):
                 print(f"bench: plot for {res['info']['scene']} failed: {exc}", flush=True)
         done = "" if final else f" (partial: {len(results)} of {len(names)} scenes)"
         head = (f"Run {started} – {finished} ({total / 60:.1f} min){done}, {mach['nproc']} cores, {mach['cpu']}, "
-                f"Python {mach['python']}, load average at start {mach['load_at_start']}; "
+                f"Python {mach['python']}, load average at start {mach['load_at_start']}, "
+                f"CPU time stolen by the host {stolen_share(ticks_at_start, cpu_ticks())}; "
                 f"budget {budget:g} s per method per scene "
                 f"({', '.join(f'{k} {v:g} s' for k, v in budgets.items()) or 'no exceptions'}); "
                 f"our thresholds {thresholds}; Cycles spp {samples}.\n\n")
