@@ -376,8 +376,8 @@ def machine():
 
 def cpu_ticks():
     """(steal, total) clock ticks of all CPUs since boot from /proc/stat, or None: the share the
-    hypervisor stole over a run is how far its timings can be trusted (18 % of one run's
-    ticks on 2026-12-21 doubled our bakes' times and not the path tracer's)."""
+    hypervisor stole over a run is how far its timings can be trusted (on 2026-12-21 up to 45 %
+    during the Cornell sweep nearly doubled our bake's time and not the path tracer's)."""
     try:
         with open("/proc/stat") as f:
             ticks = [int(x) for x in f.readline().split()[1:]]
