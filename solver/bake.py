@@ -578,11 +578,11 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             work = len(leaves) + len(links)
             grew = work / max(work_before, 1)
             work_before = work
-            # the change estimate means something only after a round that refined enough
-            # (or after one a budget cut short: at 48.6k triangles the element budget held
-            # rounds below that growth, and ten more rounds met the threshold in 70 % of the bake)
-            # (a round that grew less counts with its change scaled up to a round of MIN_GROWTH:
-            # at a loose threshold a small round is enough, e.g. the Cornell box at 0.2 after one)
+            # a round that grew the work less than MIN_GROWTH changed the solution less than a
+            # full round would: its change counts scaled up to one of MIN_GROWTH (a loose
+            # threshold stops after a small round: the Cornell box at 0.2 after one), except
+            # after a round a budget cut short (at 48.6k triangles the element budget held rounds
+            # below that growth, and ten more rounds met the threshold in 70 % of the bake)
             stretch = 1.0 if cut else max((MIN_GROWTH - 1) / max(grew - 1, 1e-9), 1.0)
             if rnd > 0 and est * stretch <= settings.error_threshold:
                 break

@@ -617,7 +617,8 @@ def test_a_loose_threshold_stops_after_a_small_round():
     """A round that grew the work (leaves + links) by less than MIN_GROWTH counts with its
     change scaled up to one that grew by MIN_GROWTH: this room's first round grows it 1.19x and
     changes the solution by 7 %, so at a threshold of 0.5 (scaled: 7.7 %) the bake stops there,
-    and at 0.05 it refines on (before, every threshold took at least two rounds here)."""
+    and at 0.05 it refines on (before, a round below MIN_GROWTH never counted, so every
+    threshold took a second round here)."""
     import sys
 
     growth = sys.modules["solver.bake"].MIN_GROWTH
