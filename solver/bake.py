@@ -16,7 +16,7 @@ from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .cluster import Clusters, build_clusters, patch_groups
-from .linking import initial_links, link_budget, link_errors, new_elements, refine, split_plan
+from .linking import Relevance, initial_links, link_budget, link_errors, new_elements, refine, split_plan
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_dual
@@ -40,6 +40,8 @@ EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (
 CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
 CLOSURE_ITERATIONS = 60
 CLOSURE_TOLERANCE = 1e-7
+COARSE_ADMISSIBLE = 1.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept)
+RELEVANT_SHARE = 0.1  # of the error threshold, summed over the coarse links: what unsplit first links may hold
 CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 
 
@@ -137,6 +139,26 @@ class Solution:
             return tuple(np.where(broken[:, None], 0.0, x) for x in res)
         finally:
             caster.close()
+
+
+def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links) -> Relevance:
+    """Where the first links may stay coarse: a dual solve on links that leave partly visible
+    pairs unsplit (cheap, and leaky, which spreads importance rather than hiding it) gives
+    every root patch its reflectance x importance density and radiosity; each pair may then
+    hold RELEVANT_SHARE of the error threshold's share of the response per coarse link."""
+    coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
+                              max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE)
+    t, rho, emitted, r = system(coarse)
+    b, psi, _, _, response, _ = _dual_solve(t, rho, emitted, r, None, ROUND_TOLERANCE, rep.check, caster.threads)
+    # nothing is split yet: the leaves are the root patches
+    patch = (2 * h.root[t.leaves][:, None] + np.arange(2)).reshape(-1)
+    weight, radiosity = np.zeros(t.n), np.zeros(t.n)
+    weight[patch] = (rho * psi / t.area_leaf[:, None]).mean(axis=1)
+    radiosity[patch] = np.maximum(b, 0.0).mean(axis=1)
+    threshold = RELEVANT_SHARE * error_threshold * max(response, 0.0) / max(len(coarse), 1)
+    rel = Relevance.of_patches(clusters, weight, radiosity, threshold)
+    rel.coarse_links = len(coarse)
+    return rel
 
 
 def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check, threads, guess_psi=None):
@@ -486,9 +508,41 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         rep.status("link", f"clustering and linking {h.n_roots} input faces", 0.1)
         clusters = build_clusters(h, patch_groups(h, caster, rng))
         max_links = link_budget(settings.max_links)
+
+        def system(links, scale_prev=None):
+            """The transport on the current leaves with its closure (a new leaf's scaling starts
+            from its parent's), and per leaf patch reflectance, emission and detector values."""
+            t = Transport(h, links, clusters)
+            t.threads = caster.threads
+            leaves = t.leaves
+            root = h.root[leaves]
+            rho = np.repeat(rho_c[root], 2, axis=0)
+            emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
+            start = None
+            if scale_prev is not None:
+                was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
+                start = scale_prev[was].reshape(-1)
+            t.scale = _closure(t, escape[leaves].reshape(-1), start)
+            r = None
+            if hits is not None:
+                pos = np.full(len(h), -1)
+                pos[leaves] = np.arange(len(leaves))
+                where = 2 * pos[h.locate(hits.triangle, hits.bary)] + hits.side
+                r = np.bincount(where, weights=hits.weight, minlength=t.n)
+            return t, rho, emitted, r
+
+        relevance = None
+        if hits is not None:
+            relevance = _relevance(h, clusters, caster, rng, rep, system, settings.error_threshold, max_links)
         links, capped = initial_links(h, clusters, caster, rng, rep,
-                                      lambda f: rep.progress("link", 0.1 + 0.2 * f), max_links)
+                                      lambda f: rep.progress("link", 0.2 + 0.1 * f), max_links, relevance=relevance)
         report.link_budget = {"max_links": max_links, "first_links": len(links), "first_links_capped": capped}
+        if relevance is not None:
+            report.link_budget.update(coarse_links=relevance.coarse_links, loose_links=relevance.loose_links)
+            if relevance.loose_links:
+                report.skip("splitting", f"{relevance.loose_links} cluster pairs linked unsplit: a coarse solve "
+                            f"bounds their importance-weighted error below {RELEVANT_SHARE:g} x the error "
+                            "threshold's share of the response per link")
         if capped:
             rep.warn("link", f"link budget of {max_links} reached while linking: {len(links)} coarse first links")
         report.add_stage("link")
@@ -516,25 +570,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         links_full = False
         cut = False
         for rnd in range(MAX_ROUNDS + 1):
-            t = Transport(h, links, clusters)
-            t.threads = caster.threads
+            t, rho, emitted, r = system(links, scale_prev)
             leaves = t.leaves
-            root = h.root[leaves]
-            rho = np.repeat(rho_c[root], 2, axis=0)
-            emitted = np.repeat(np.pi * emit_c[root], 2, axis=0) + rho * direct[leaves].reshape(-1, channels)
-            start = None
-            if scale_prev is not None:  # new leaves start from the parent they were split from
-                was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
-                start = scale_prev[was].reshape(-1)
-            t.scale = _closure(t, escape[leaves].reshape(-1), start)
             scale_prev = np.ones((len(h), 2))
             scale_prev[leaves] = t.scale.reshape(-1, 2)
-            r = None
-            if hits is not None:
-                pos = np.full(len(h), -1)
-                pos[leaves] = np.arange(len(leaves))
-                where = 2 * pos[h.locate(hits.triangle, hits.bary)] + hits.side
-                r = np.bincount(where, weights=hits.weight, minlength=t.n)
             # radiosity starts from the round before (a new leaf from its parent's value);
             # importance from R / d, which keeps it exactly 0 where no path from a camera leads
             # (started from the round before, such patches came out at -1e-22)

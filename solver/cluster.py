@@ -14,7 +14,10 @@ spread of distances and of cosines across the members and partial visibility;
 refinement opens the larger end until links are accurate where importance
 says they matter. The first links come from the top clusters by splitting
 every pair that is too close for the formula (an admissibility test, as in
-fast multipole methods), which leaves O(k log k) links.
+fast multipole methods), which leaves O(k log k) links. With a camera, a coarse
+dual solve first bounds what each pair's error can do to the detector response
+(linking.Relevance): pairs it cannot matter for are linked as they are, so rooms
+no camera sees into keep coarse links instead of links between triangles.
 
 Link ends are encoded in `Links.i / Links.j`: an element id e >= 0 (its side in
 si / sj) or a cluster id c as -1 - c.
@@ -305,12 +308,12 @@ def _cos_bounds(cos_c, spread):
     return np.cos(np.minimum(theta + spread, np.pi)), np.cos(np.maximum(theta - spread, 0.0))
 
 
-def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj):
+def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj, admissible_ratio: float | None = None):
     """Cluster-formula throughput of pairs with at least one cluster end.
 
     Returns (G0 without visibility, relative error, excluded, admissible, error where the
-    centres do not face): excluded pairs cannot exchange light (no member of one end faces
-    any member of the other).
+    centres do not face, upper bound on the unoccluded throughput): excluded pairs cannot
+    exchange light (no member of one end faces any member of the other).
     """
     ca, ra, aa, na, ka, ta = end_geometry(h, cl, i, si)
     cb, rb, ab, nb, kb, tb = end_geometry(h, cl, j, sj)
@@ -336,11 +339,15 @@ def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj):
     spread_b = (np.maximum(cos_b, 0) - np.maximum(lo_b, 0)) / np.maximum(cos_b, _MIN_COS)
     rel = ratio ** 2 + spread_a ** 2 + spread_b ** 2 + (lo_a < 0) + (lo_b < 0)
     rel = np.minimum(rel, 2.0)
-    admissible = ratio < ADMISSIBLE
+    admissible = ratio < (ADMISSIBLE if admissible_ratio is None else admissible_ratio)
     # where the centres do not face, some members still may: the most they could exchange
     g_up = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(r * r, 1e-300)), np.minimum(aa, ab))
     dg_blind = np.where(g0 > 0, 0.0, g_up)
-    return g0, rel, excluded, admissible, dg_blind
+    # no pair of members is nearer than the gap between the bounding spheres
+    gap = np.maximum(r - ra - rb, 0.0)
+    bound = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(gap * gap, 1e-300)),
+                       np.minimum(aa, ab))
+    return g0, rel, excluded, admissible, dg_blind, bound
 
 
 def _end_spread(h: Hierarchy, cl: Clusters, e: np.ndarray):

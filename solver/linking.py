@@ -188,14 +188,16 @@ def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, s
     return ok.reshape(len(i), -1).mean(axis=1)
 
 
-def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None, approx=None):
+def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None, approx=None,
+                       loose=None):
     """Links with a cluster end: the cluster formula, shadow rays between random members.
 
     With `partial_out` (a list), partly visible pairs are not linked: their indices into the
-    input go to the list instead, for the caller to split (first links must not leak).
+    input go to the list instead, for the caller to split (first links must not leak), except
+    the pairs `loose` marks (bool, per input pair), which are linked as they are.
     `approx`: approximate()'s result for these pairs, when the caller has it already.
     """
-    _, rel, excluded, _, blind = approximate(h, cl, i, si, j, sj) if approx is None else approx
+    _, rel, excluded, _, blind, _ = approximate(h, cl, i, si, j, sj) if approx is None else approx
     live = np.flatnonzero(~excluded)
     i, j, si, sj, rel, blind = i[live], j[live], si[live], sj[live], rel[live], blind[live]
     g0 = second_order_throughput(h, cl, i, si, j, sj)
@@ -220,8 +222,9 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     dG = G * rel + g0 * partial + blind + g0 * (vis == 0) / (CLUSTER_RAYS + 1)
     ok = np.ones(len(G), dtype=bool)
     if partial_out is not None:
-        partial_out.append(live[partial])
-        ok = ~partial
+        split = partial if loose is None else partial & ~loose[live]
+        partial_out.extend([live[split], int((partial & ~split).sum())])  # and how many were spared
+        ok = ~split
     return Links(i[ok], j[ok], si[ok].astype(np.int8), sj[ok].astype(np.int8), G[ok], dG[ok])
 
 
@@ -254,36 +257,77 @@ def _as_ends(x):
     return np.where(x < 0, x, x // 2), np.where(x < 0, 0, x % 2).astype(np.int8)
 
 
-def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, split_partial: bool, reporter=None):
+@dataclass
+class Relevance:
+    """How much a pair of link ends can matter to the detectors, from a coarse dual solve.
+
+    Per end (root patch 2 t + side, then cluster c at 2 roots + c) the most any member patch
+    has of reflectance x importance per area (`weight`) and of radiosity (`radiosity`). A
+    pair's transfer error is at most its unoccluded throughput bound times the larger of
+    weight_a radiosity_b and weight_b radiosity_a; below `threshold` (the detector response's
+    share the caller grants one pair) the pair is linked as it is, however coarse.
+    """
+    weight: np.ndarray
+    radiosity: np.ndarray
+    threshold: float
+    n_patches: int
+    loose_links: int = 0  # pairs linked as they are because of this
+    coarse_links: int = 0  # links of the coarse solve it came from
+
+    @classmethod
+    def of_patches(cls, cl: Clusters, weight, radiosity, threshold):
+        """From per root patch values: clusters take their members' largest."""
+        def up(x):
+            top = np.zeros(len(cl))
+            np.maximum.at(top, cl.cluster_of, x[cl.member_of])
+            return np.concatenate([x, top])
+        return cls(up(weight), up(radiosity), float(threshold), len(weight))
+
+    def bound(self, ea, sa, eb, sb, throughput):
+        a = np.where(ea >= 0, 2 * ea + sa, self.n_patches - 1 - ea)
+        b = np.where(eb >= 0, 2 * eb + sb, self.n_patches - 1 - eb)
+        return throughput * np.maximum(self.weight[a] * self.radiosity[b], self.weight[b] * self.radiosity[a])
+
+
+def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, split_partial: bool, reporter=None,
+                   relevance: Relevance | None = None, admissible_ratio: float | None = None):
     """Pairs with a cluster end, in chunks (a round holds millions, and 16 shadow rays per
     pair made the temporaries, not the links, the bake's peak memory): admissible pairs are
-    linked, and partly visible ones too unless ``split_partial``. Returns (links, indices of
-    the pairs to split)."""
+    linked, and partly visible ones too unless ``split_partial``; with ``relevance``, so are
+    pairs whose error cannot matter to the detectors. Returns (links, indices of the pairs to
+    split, how many pairs relevance let through that would have been split)."""
     def chunk(k, span, gen):
         s, e = span
-        approx = approximate(h, cl, ea[s:e], sa[s:e], eb[s:e], sb[s:e])
+        approx = approximate(h, cl, ea[s:e], sa[s:e], eb[s:e], sb[s:e], admissible_ratio)
         excluded, admissible = approx[2], approx[3]
-        ok_local = np.flatnonzero(~excluded & admissible)
+        loose = np.zeros(e - s, dtype=bool)
+        if relevance is not None:
+            loose = ~excluded & (relevance.bound(ea[s:e], sa[s:e], eb[s:e], sb[s:e], approx[5])
+                                 <= relevance.threshold)
+        ok_local = np.flatnonzero(~excluded & (admissible | loose))
         ok = s + ok_local
-        split = [s + np.flatnonzero(~excluded & ~admissible)]
-        linked = Links.empty()
+        split = [s + np.flatnonzero(~excluded & ~admissible & ~loose)]
+        linked, hidden = Links.empty(), None
         if len(ok):
             hidden = [] if split_partial else None
             linked = _evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, gen, hidden,
-                                        tuple(x[ok_local] for x in approx))
+                                        tuple(x[ok_local] for x in approx), loose[ok_local])
             if hidden:
                 split.append(ok[hidden[0]])
         if reporter is not None:
             reporter.check()
-        return linked, np.concatenate(split)
+        # loose pairs the geometry alone would have split: not admissible, or partly visible
+        spared = int((loose & ~excluded & ~admissible).sum()) + (hidden[1] if hidden else 0)
+        return linked, np.concatenate(split), spared
 
     done = map_chunks(chunk, spans(len(ea), PAIR_CHUNK), rng, caster.threads)
     split = np.sort(np.concatenate([x[1] for x in done])) if done else np.zeros(0, np.int64)
-    return concat([x[0] for x in done]), split
+    return concat([x[0] for x in done]), split, sum(x[2] for x in done)
 
 
 def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None,
-                  max_links: int | None = None) -> tuple[Links, bool]:
+                  max_links: int | None = None, split_partial: bool = True,
+                  relevance: Relevance | None = None, admissible_ratio: float | None = None) -> tuple[Links, bool]:
     """Links from the top of the cluster tree down to pairs the cluster formula can hold.
 
     Every pair of member patches is covered exactly once: a pair of ends is linked when it
@@ -293,8 +337,9 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
 
     Once splitting would pass ``max_links``, pairs are linked where they are (cluster formula,
     partial visibility and a large error estimate that refinement can act on); only cluster
-    interiors are still opened, which adds at most one link per cluster. Returns (links,
-    whether the budget stopped the splitting).
+    interiors are still opened, which adds at most one link per cluster. So are partly visible
+    pairs without ``split_partial``, and pairs whose error ``relevance`` bounds below its
+    threshold. Returns (links, whether the budget stopped the splitting).
     """
     top = cl.top
     k = len(top)
@@ -321,7 +366,10 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
             made += len(parts[-1])
         m = np.flatnonzero(~el)
         ea, sa, eb, sb, pa, pb = ea[m], sa[m], eb[m], sb[m], pa[m], pb[m]
-        linked, split = _link_or_split(h, cl, ea, sa, eb, sb, caster, rng, not full, reporter)
+        linked, split, spared = _link_or_split(h, cl, ea, sa, eb, sb, caster, rng, split_partial and not full,
+                                               reporter, relevance, admissible_ratio)
+        if relevance is not None:
+            relevance.loose_links += spared
         parts.append(linked)
         made += len(linked)
         # each split pair becomes two or more: past the budget, link them as they are

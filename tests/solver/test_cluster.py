@@ -1,15 +1,19 @@
 """Clusters above the input triangles: tree bounds, exact coverage by the first links, and
 agreement of clustered and unclustered bakes."""
+import importlib
+
 import numpy as np
 import pytest
 
 import solver.cluster as cluster
-from scenes import Builder, centroid_points
+from scenes import Builder, camera, centroid_points
 from solver import Settings, bake
 from solver.cluster import build_clusters, patch_groups
 from solver.hierarchy import Hierarchy
-from solver.linking import initial_links
+from solver.linking import Relevance, initial_links
 from solver.visibility import RayCaster
+
+bake_module = importlib.import_module("solver.bake")
 
 
 def furnished_box():
@@ -56,17 +60,25 @@ def _member_patches(cl, e, s):
     return np.array([2 * e + s])
 
 
-@pytest.mark.parametrize("admissible", [0.5, 0.9])
-def test_first_links_cover_every_pair_once(admissible, monkeypatch):
+@pytest.mark.parametrize("admissible, loose", [(0.5, None), (0.9, None), (0.5, "half"), (0.5, "all")])
+def test_first_links_cover_every_pair_once(admissible, loose, monkeypatch):
     """Each pair of patches that can exchange light (facing, not coplanar) is stood for by
-    exactly one link -- never twice (double light) and never missing (lost light)."""
+    exactly one link -- never twice (double light) and never missing (lost light) -- also
+    where a relevance bound lets pairs stay as they are (half the patches relevant, or none)."""
     monkeypatch.setattr(cluster, "ADMISSIBLE", admissible)
     b = Builder().box((0, 0, 0), (1, 1, 1), n=2)
     b.box((0.3, 0.3, 0), (0.6, 0.6, 0.4), n=1, inward=False)
     s = b.scene()
     h, caster = _setup(s)
     cl = build_clusters(h, patch_groups(h, caster, np.random.default_rng(1)))
-    links, _ = initial_links(h, cl, caster, np.random.default_rng(2))
+    relevance = None
+    if loose:
+        weight = np.ones(2 * h.n_roots) if loose == "half" else np.zeros(2 * h.n_roots)
+        weight[h.centroid[np.arange(2 * h.n_roots) // 2, 0] < 0.5] = 0.0
+        relevance = Relevance.of_patches(cl, weight, np.ones(2 * h.n_roots), 1e-12)
+    links, _ = initial_links(h, cl, caster, np.random.default_rng(2), relevance=relevance)
+    if loose:
+        assert relevance.loose_links > 0
     n_p = 2 * h.n_roots
     count = np.zeros((n_p, n_p), dtype=int)
     for i, si, j, sj in zip(links.i, links.si, links.j, links.sj):
@@ -105,6 +117,34 @@ def test_clustered_and_unclustered_bakes_agree(monkeypatch):
     first_c = clustered.report["iterations"][0]["links"]
     first_p = plain.report["iterations"][0]["links"]
     assert first_c < 0.75 * first_p, (first_c, first_p)
+
+
+def test_first_links_stay_coarse_where_no_camera_looks(monkeypatch):
+    """Two sealed furnished rooms, a camera in one: the other's importance is exactly 0, so its
+    cluster pairs are linked as they are, not split down to triangles where partly hidden or
+    close. The first links must be fewer by a quarter than without the coarse solve's bound, and
+    the seen room must bake the same within the sum of the two bakes' thresholds (2 x 5 %,
+    relative RMS: each bake's error is below its threshold, here ~1 %)."""
+    b = Builder()
+    for x0 in (0.0, 3.0):
+        b.box((x0, 0, 0), (x0 + 2, 2, 1.5), n=4, rho=(0.6, 0.6, 0.6))
+        b.box((x0 + 0.4, 0.5, 0), (x0 + 0.9, 1.1, 0.6), n=2, rho=(0.5, 0.4, 0.3), inward=False)
+        b.grid((x0 + 0.8, 0.8, 1.49), (0, 0.4, 0), (0.4, 0, 0), rho=(0, 0, 0), emit=(8.0, 8.0, 8.0))
+    s = b.scene(detectors=[camera((0.1, 0.1, 1.2), (1.5, 1.5, 0.3), res=(48, 48), lens=18.0)])
+    pts = centroid_points(s)
+    settings = Settings(use_importance=True, error_threshold=0.05, gather_unseen=True)
+    coarse = bake(s, pts, settings)
+    monkeypatch.setattr(bake_module, "_relevance", lambda *a, **k: None)
+    split = bake(s, pts, settings)
+    first_c, first_s = (r.report["link_budget"]["first_links"] for r in (coarse, split))
+    assert coarse.report["link_budget"]["loose_links"] > 0
+    assert any(x["what"] == "splitting" for x in coarse.report["skipped"])
+    assert first_c < 0.75 * first_s, (first_c, first_s)
+    seen = pts.positions[:, 0] < 2.0
+    a, c = coarse.combined[seen], split.combined[seen]
+    rel = np.sqrt(((a - c) ** 2).sum() / (c ** 2).sum())
+    print(f"first links {first_c} with the bound, {first_s} without; seen room differs by {rel:.4f}")
+    assert rel < 0.10, rel
 
 
 def test_spaces_that_cannot_see_each_other_get_their_own_groups():
