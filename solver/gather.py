@@ -94,8 +94,12 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
         # nothing of the cluster is in front of the point, or no member faces it
         unseen = (theta_p - beta >= np.pi / 2) | (theta_c - beta - cl.cone[c] >= np.pi / 2) | dark[c]
         # a trapped cluster (the ceiling over a lamp under it) is mostly hidden: 4 rays are noise
-        far = (cl.radius[c] < NEAR_CLUSTER * r) & (theta_p + beta < np.pi / 2) & \
-            (theta_c + beta + cl.cone[c] < np.pi / 2) & ~unseen & ~cl.trapped[c]
+        # also a cluster across the point's horizon or seen edge-on: its samples behind either
+        # plane add nothing (the kernel clamps both cosines), so the estimate stays unbiased and
+        # its noise is on a small contribution. Descending such clusters to their triangles made
+        # a point in the first of 13 rooms along a corridor reach 3466 triangles, 1600 of them
+        # 16-64 m away down the corridor (1450 and 210 without)
+        far = (cl.radius[c] < NEAR_CLUSTER * r) & ~unseen & ~cl.trapped[c]
         fi = np.flatnonzero(far)
         if len(fi):
             # a far cluster is one source, estimated without its centre: member points drawn by
