@@ -16,7 +16,7 @@ from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .cluster import Clusters, build_clusters, patch_groups
-from .linking import Relevance, initial_links, link_budget, link_errors, new_elements, refine, split_plan
+from .linking import PRETEST_STRATA, Relevance, initial_links, link_budget, link_errors, new_elements, refine, split_plan
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_dual
@@ -143,11 +143,13 @@ class Solution:
 
 def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links) -> Relevance:
     """Where the first links may stay coarse: a dual solve on links that leave partly visible
-    pairs unsplit (cheap, and leaky, which spreads importance rather than hiding it) gives
+    pairs unsplit, 4 shadow rays each (cheap, and leaky, which spreads importance rather than
+    hiding it), gives
     every root patch its reflectance x importance density and radiosity; each pair may then
     hold RELEVANT_SHARE of the error threshold's share of the response per coarse link."""
     coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
-                              max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE)
+                              max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE,
+                              strata=PRETEST_STRATA)
     t, rho, emitted, r = system(coarse)
     b, psi, _, _, response, _ = _dual_solve(t, rho, emitted, r, None, ROUND_TOLERANCE, rep.check, caster.threads)
     # nothing is split yet: the leaves are the root patches

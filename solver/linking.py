@@ -189,12 +189,14 @@ def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, s
 
 
 def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None, approx=None,
-                       loose=None):
+                       loose=None, strata=None):
     """Links with a cluster end: the cluster formula, shadow rays between random members.
 
     With `partial_out` (a list), partly visible pairs are not linked: their indices into the
     input go to the list instead, for the caller to split (first links must not leak), except
-    the pairs `loose` marks (bool, per input pair), which are linked as they are.
+    the pairs `loose` marks (bool, per input pair), which are linked as they are after the
+    few rays that the pretest casts (their error bound holds whatever the visibility).
+    Without it, every pair gets one ray per stratum in `strata` (default all CLUSTER_RAYS).
     `approx`: approximate()'s result for these pairs, when the caller has it already.
     """
     _, rel, excluded, _, blind, _ = approximate(h, cl, i, si, j, sj) if approx is None else approx
@@ -202,15 +204,21 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     i, j, si, sj, rel, blind = i[live], j[live], si[live], sj[live], rel[live], blind[live]
     g0 = second_order_throughput(h, cl, i, si, j, sj)
     if partial_out is None:
-        vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, np.arange(CLUSTER_RAYS))
+        strata = np.arange(CLUSTER_RAYS) if strata is None else np.asarray(strata)
+        vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, strata)
+        rays = np.full(len(i), len(strata))
     else:
         # a few strata first: a pair they already find partly visible is split without the
         # rest (the same decision as with all the rays: 63 % of the first pairs tested at 8
         # rooms were split)
         vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, PRETEST_STRATA)
-        rest = np.flatnonzero((vis == 0) | (vis == 1))
+        more_rays = (vis == 0) | (vis == 1)
+        if loose is not None:
+            more_rays &= ~loose[live]
+        rest = np.flatnonzero(more_rays)
         more = _cluster_visibility(h, cl, i[rest], si[rest], j[rest], sj[rest], caster, rng, _PRETEST_REST)
         vis[rest] = (len(PRETEST_STRATA) * vis[rest] + len(_PRETEST_REST) * more) / CLUSTER_RAYS
+        rays = np.where(more_rays, CLUSTER_RAYS, len(PRETEST_STRATA))
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
     # members hidden from the other end would still get their area's share of the flux
@@ -219,7 +227,7 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     # slit: a ceiling over a lamp 1 cm under it sends ~10 % of its light out past the rim, which
     # rays between random members rarely find): hidden cluster links keep that as their error,
     # so refinement looks again where it matters (element links, far more numerous, do not)
-    dG = G * rel + g0 * partial + blind + g0 * (vis == 0) / (CLUSTER_RAYS + 1)
+    dG = G * rel + g0 * partial + blind + g0 * (vis == 0) / (rays + 1)
     ok = np.ones(len(G), dtype=bool)
     if partial_out is not None:
         split = partial if loose is None else partial & ~loose[live]
@@ -290,7 +298,7 @@ class Relevance:
 
 
 def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, split_partial: bool, reporter=None,
-                   relevance: Relevance | None = None, admissible_ratio: float | None = None):
+                   relevance: Relevance | None = None, admissible_ratio: float | None = None, strata=None):
     """Pairs with a cluster end, in chunks (a round holds millions, and 16 shadow rays per
     pair made the temporaries, not the links, the bake's peak memory): admissible pairs are
     linked, and partly visible ones too unless ``split_partial``; with ``relevance``, so are
@@ -311,7 +319,7 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
         if len(ok):
             hidden = [] if split_partial else None
             linked = _evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, gen, hidden,
-                                        tuple(x[ok_local] for x in approx), loose[ok_local])
+                                        tuple(x[ok_local] for x in approx), loose[ok_local], strata)
             if hidden:
                 split.append(ok[hidden[0]])
         if reporter is not None:
@@ -327,7 +335,8 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
 
 def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None,
                   max_links: int | None = None, split_partial: bool = True,
-                  relevance: Relevance | None = None, admissible_ratio: float | None = None) -> tuple[Links, bool]:
+                  relevance: Relevance | None = None, admissible_ratio: float | None = None,
+                  strata=None) -> tuple[Links, bool]:
     """Links from the top of the cluster tree down to pairs the cluster formula can hold.
 
     Every pair of member patches is covered exactly once: a pair of ends is linked when it
@@ -338,7 +347,8 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
     Once splitting would pass ``max_links``, pairs are linked where they are (cluster formula,
     partial visibility and a large error estimate that refinement can act on); only cluster
     interiors are still opened, which adds at most one link per cluster. So are partly visible
-    pairs without ``split_partial``, and pairs whose error ``relevance`` bounds below its
+    pairs without ``split_partial`` (then tested with one shadow ray per stratum in
+    ``strata``, default all), and pairs whose error ``relevance`` bounds below its
     threshold. Returns (links, whether the budget stopped the splitting).
     """
     top = cl.top
@@ -367,7 +377,7 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
         m = np.flatnonzero(~el)
         ea, sa, eb, sb, pa, pb = ea[m], sa[m], eb[m], sb[m], pa[m], pb[m]
         linked, split, spared = _link_or_split(h, cl, ea, sa, eb, sb, caster, rng, split_partial and not full,
-                                               reporter, relevance, admissible_ratio)
+                                               reporter, relevance, admissible_ratio, strata)
         if relevance is not None:
             relevance.loose_links += spared
         parts.append(linked)
