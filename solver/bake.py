@@ -144,9 +144,9 @@ class Solution:
 def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links) -> Relevance:
     """Where the first links may stay coarse: a dual solve on links that leave partly visible
     pairs unsplit, 4 shadow rays each (cheap, and leaky, which spreads importance rather than
-    hiding it), gives
-    every root patch its reflectance x importance density and radiosity; each pair may then
-    hold RELEVANT_SHARE of the error threshold's share of the response per coarse link."""
+    hiding it), gives every root patch its reflectance x importance density and radiosity;
+    each pair may then hold RELEVANT_SHARE of the error threshold's share of the response per
+    coarse link."""
     coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
                               max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE,
                               strata=PRETEST_STRATA)

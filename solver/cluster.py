@@ -340,13 +340,15 @@ def approximate(h: Hierarchy, cl: Clusters, i, si, j, sj, admissible_ratio: floa
     rel = ratio ** 2 + spread_a ** 2 + spread_b ** 2 + (lo_a < 0) + (lo_b < 0)
     rel = np.minimum(rel, 2.0)
     admissible = ratio < (ADMISSIBLE if admissible_ratio is None else admissible_ratio)
-    # where the centres do not face, some members still may: the most they could exchange
-    g_up = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(r * r, 1e-300)), np.minimum(aa, ab))
+    # the largest cosines any members can have, over pi, times the areas: divided by a squared
+    # distance and capped at the smaller area, the most the ends can exchange at that distance
+    most = aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / np.pi
+    # where the centres do not face, some members still may: at the centres' distance
+    g_up = np.minimum(most / np.maximum(r * r, 1e-300), np.minimum(aa, ab))
     dg_blind = np.where(g0 > 0, 0.0, g_up)
-    # no pair of members is nearer than the gap between the bounding spheres
+    # a bound: no pair of members is nearer than the gap between the bounding spheres
     gap = np.maximum(r - ra - rb, 0.0)
-    bound = np.minimum(aa * ab * np.maximum(hi_a, 0) * np.maximum(hi_b, 0) / (np.pi * np.maximum(gap * gap, 1e-300)),
-                       np.minimum(aa, ab))
+    bound = np.minimum(most / np.maximum(gap * gap, 1e-300), np.minimum(aa, ab))
     return g0, rel, excluded, admissible, dg_blind, bound
 
 
