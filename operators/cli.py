@@ -97,7 +97,7 @@ def invalid(args) -> str | None:
     """One line saying which numeric option is out of range, or None."""
     checks = [("--error", args.error, lambda x: 0 < x <= 1, "a number in (0, 1]"),
               ("--time-limit", args.time_limit, lambda x: x >= 0, "seconds >= 0 (0 = no limit)"),
-              ("--max-elements", args.max_elements, lambda x: x >= 1, "a whole number >= 1"),
+              ("--max-elements", args.max_elements, lambda x: x >= 0, "a whole number >= 0 (0 = from memory)"),
               ("--max-links", args.max_links, lambda x: x >= 0, "a whole number >= 0 (0 = from memory)"),
               ("--threads", args.threads, lambda x: 0 <= x <= 1024, "a whole number in [0, 1024] (0 = all cores)"),
               ("--size/--texture-size", args.texture_size, lambda x: 8 <= x <= 8192, "pixels in [8, 8192]"),

@@ -16,7 +16,8 @@ from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .cluster import Clusters, build_clusters, patch_groups
-from .linking import PRETEST_STRATA, Relevance, initial_links, link_budget, link_errors, new_elements, refine, split_plan
+from .budget import element_budget, link_budget
+from .linking import PRETEST_STRATA, Relevance, initial_links, link_errors, new_elements, refine, split_plan
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_dual
@@ -289,7 +290,8 @@ def _validate_settings(s: Settings, scene: Scene | None = None, points: BakePoin
             raise SceneError(f"{name} must be {want} (got {x!r})")
 
     number("error_threshold", s.error_threshold, lambda x: x > 0, "a number > 0")
-    number("max_elements", s.max_elements, lambda x: x >= 1, "a whole number >= 1", True)
+    number("max_elements", s.max_elements, lambda x: x >= 0, "a whole number >= 0 (0 = from the memory available)",
+           True)
     number("max_links", s.max_links, lambda x: x >= 0, "a whole number >= 0 (0 = from the memory available)", True)
     number("time_limit", s.time_limit, lambda x: x >= 0, "a finite number of seconds >= 0 (0 = no limit)")
     number("seed", s.seed, lambda x: x >= 0, "a whole number >= 0", True)
@@ -509,7 +511,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         escape = element_escape(np.arange(len(h)))
         rep.status("link", f"clustering and linking {h.n_roots} input faces", 0.1)
         clusters = build_clusters(h, patch_groups(h, caster, rng))
-        max_links = link_budget(settings.max_links)
+        max_links, links_trimmed = link_budget(settings.max_links)
+        max_elements, elements_trimmed = element_budget(settings.max_elements)
+        for what, asked, trimmed, got in (("link", settings.max_links, links_trimmed, max_links),
+                                          ("element", settings.max_elements, elements_trimmed, max_elements)):
+            if trimmed:
+                rep.warn("link", f"{what} budget of {asked} is more than the memory available holds: {got}")
 
         def system(links, scale_prev=None):
             """The transport on the current leaves with its closure (a new leaf's scaling starts
@@ -538,7 +545,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             relevance = _relevance(h, clusters, caster, rng, rep, system, settings.error_threshold, max_links)
         links, capped = initial_links(h, clusters, caster, rng, rep,
                                       lambda f: rep.progress("link", 0.2 + 0.1 * f), max_links, relevance=relevance)
-        report.link_budget = {"max_links": max_links, "first_links": len(links), "first_links_capped": capped}
+        report.link_budget = {"max_links": max_links, "max_elements": max_elements, "first_links": len(links),
+                              "first_links_capped": capped}
         if relevance is not None:
             report.link_budget.update(coarse_links=relevance.coarse_links, loose_links=relevance.loose_links)
             if relevance.loose_links:
@@ -641,7 +649,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             top = np.percentile(err, 100 * (1 - REFINE_SHARE))
             eps = top if eps is None else min(eps / 4, top)
             chosen = np.flatnonzero((err > eps) & (err > 0))
-            room = int(settings.max_elements) - len(h)
+            room = max_elements - len(h)
             cut = False  # did a budget trim this round's refinement?
             if room < 4:
                 budget_hit = True
@@ -675,7 +683,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             escape = np.concatenate([escape, element_escape(fresh)])
         if budget_hit:
             report.stop_reason = "element budget reached"
-            rep.warn("refine", f"element budget of {settings.max_elements} reached")
+            rep.warn("refine", f"element budget of {max_elements} reached")
         if links_full:
             report.stop_reason = "link budget reached" if not budget_hit else "element and link budgets reached"
             rep.warn("refine", f"link budget of {max_links} reached")

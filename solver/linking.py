@@ -7,7 +7,6 @@ solve.py) and the radiosity and importance solutions exact adjoints.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,35 +24,6 @@ _PRETEST_REST = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
 MAX_DEPTH = 6  # levels below an input triangle (edges 1/64 of its own)
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
-# peak bytes per link while refining (links, their errors, the transport's copies): the
-# 20k-triangle bench peaked at 9.6 GB with 26.4M links
-BYTES_PER_LINK = 400
-MEMORY_SHARE = 0.5  # of the memory available when the bake starts
-MIN_LINK_BUDGET = 100_000
-
-
-def available_memory() -> int:
-    """Bytes of memory available now (Linux MemAvailable, else free pages, else assume 8 GiB)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (AttributeError, ValueError, OSError):
-        return 8 << 30
-
-
-def link_budget(max_links: int = 0) -> int:
-    """The most links a bake may hold: ``max_links``, or 0 for half the available memory."""
-    if max_links:
-        return int(max_links)
-    return max(int(MEMORY_SHARE * available_memory() / BYTES_PER_LINK), MIN_LINK_BUDGET)
-
-
 @dataclass
 class Links:
     i: np.ndarray  # (L,) element ids

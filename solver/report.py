@@ -21,7 +21,7 @@ class RunReport:
         self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
         # bake points at concave edges solved with a partner on each face they touch (solver/corners.py)
         self.edge_points = {"points": 0, "partners": 0, "reused": 0}
-        self.link_budget = {"max_links": 0, "first_links": 0, "first_links_capped": False}
+        self.link_budget = {"max_links": 0, "max_elements": 0, "first_links": 0, "first_links_capped": False}
         self.estimate = None  # the final estimate at the bake points (solver.estimate)
 
     def elapsed(self) -> float:

@@ -125,8 +125,9 @@ class Settings:
     # values stand, as they change no detector response); True gathers every point
     gather_unseen: bool = False
     error_threshold: float = 0.02  # stop when a refinement round changes the importance-weighted solution less
+    # budgets, held to the memory available when the bake starts (solver.budget); 0 = the memory decides
     max_elements: int = 200_000  # element budget; refinement stops there and the report says so
-    max_links: int = 0  # link budget (links take most of the memory); 0 = from the memory available
+    max_links: int = 0  # link budget (links take most of the memory)
     time_limit: float = 0.0  # seconds for refinement, 0 = none
     seed: int = 0  # all sampling is deterministic given the seed
     threads: int = 2  # threads for ray casting and the chunks of numpy work (solver.parallel)

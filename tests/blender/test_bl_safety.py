@@ -511,7 +511,7 @@ def test_linked_library_mesh_is_a_clear_error_and_nothing_is_written(fresh, mod,
 
 
 @pytest.mark.parametrize("argv, what", [(["--error", "-1"], "--error"), (["--error", "0"], "--error"),
-                                        (["--max-elements", "0"], "--max-elements"),
+                                        (["--max-elements", "-1"], "--max-elements"),
                                         (["--texture-size", "0"], "--texture-size"),
                                         (["--time-limit", "-5"], "--time-limit"),
                                         (["--error", "nan"], "--error")])
@@ -531,5 +531,5 @@ def test_python_api_rejects_an_unknown_target_and_clamps_numbers(fresh):
     with pytest.raises(TypeError):
         s.target = "POINT_CLOUD"
     s.error_threshold = -1.0
-    s.max_elements = 0
-    assert s.error_threshold > 0 and s.max_elements >= 1
+    s.max_elements = -5
+    assert s.error_threshold > 0 and s.max_elements == 0

@@ -93,7 +93,7 @@ def test_nothing_emits_is_a_clear_error():
         bake(s, centroid_points(s))
 
 
-@pytest.mark.parametrize("bad", [dict(error_threshold=-1), dict(max_elements=0), dict(time_limit=-2)])
+@pytest.mark.parametrize("bad", [dict(error_threshold=-1), dict(max_elements=-1), dict(time_limit=-2)])
 def test_invalid_settings_fail_before_any_work(bad):
     s = Builder().box((0, 0, 0), (1, 1, 1), emit=(1, 1, 1)).scene()
     with pytest.raises(SceneError):

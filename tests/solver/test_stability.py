@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from scenes import Builder, camera, centroid_points
-from solver import BakePoints, Scene, SceneError, Settings, bake
+from solver import BakePoints, Scene, SceneError, Settings, bake, budget
 from solver.scene import AreaLight, PointLight
 from solver.formfactor import point_polygon
 
@@ -652,6 +652,34 @@ def test_budget_below_the_input_faces_still_bakes():
     s = lit_room(n=4).scene()
     r = bake(s, centroid_points(s), Settings(use_importance=False, max_elements=10))
     assert r.report["stop_reason"] == "element budget reached"
+    assert np.all(np.isfinite(r.combined)) and r.combined[:, 0].min() > 0
+
+
+def test_budgets_come_from_the_memory_and_cap_what_is_asked():
+    """Budgets are shares of the memory available (0 = the memory decides, a larger number is
+    trimmed to it and says so, a smaller one stands); exact integer arithmetic, no tolerance."""
+    gib = 1 << 30
+    assert budget.element_budget(0, memory=10 * gib) == (int(0.1 * 10 * gib / 1000), False)
+    assert budget.link_budget(0, memory=10 * gib) == (int(0.5 * 10 * gib / 400), False)
+    assert budget.element_budget(5000, memory=10 * gib) == (5000, False)
+    assert budget.element_budget(10 ** 9, memory=10 * gib) == (int(0.1 * 10 * gib / 1000), True)
+    assert budget.link_budget(10 ** 12, memory=10 * gib) == (int(0.5 * 10 * gib / 400), True)
+    assert budget.element_budget(0, memory=0) == (budget.MIN_ELEMENT_BUDGET, False)
+    assert budget.link_budget(0, memory=0) == (budget.MIN_LINK_BUDGET, False)
+
+
+def test_element_budget_larger_than_the_memory_is_held_to_it(monkeypatch):
+    """With 20 MB available (so 2000 elements at a tenth of it, floor lowered for the test), asking
+    for a million elements bakes within 2000, warns and reports the budget it used."""
+    monkeypatch.setattr(budget, "available_memory", lambda: 20_000_000)
+    monkeypatch.setattr(budget, "MIN_ELEMENT_BUDGET", 0)
+    s = lit_room(n=4).scene()
+    events = []
+    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=0.001, max_elements=10 ** 6),
+             on_event=events.append)
+    assert r.report["link_budget"]["max_elements"] == 2000
+    assert r.report["stop_reason"] == "element budget reached" and r.report["totals"]["elements"] <= 2000
+    assert any(e.kind == "WARN" and "element budget of 1000000 is more than" in e.message for e in events)
     assert np.all(np.isfinite(r.combined)) and r.combined[:, 0].min() > 0
 
 
