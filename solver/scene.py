@@ -126,7 +126,7 @@ class Settings:
     gather_unseen: bool = False
     error_threshold: float = 0.02  # stop when a refinement round changes the importance-weighted solution less
     # budgets, held to the memory available when the bake starts (solver.budget); 0 = the memory decides
-    max_elements: int = 200_000  # element budget; refinement stops there and the report says so
+    max_elements: int = 0  # element budget; refinement stops there and the report says so
     max_links: int = 0  # link budget (links take most of the memory)
     time_limit: float = 0.0  # seconds for refinement, 0 = none
     seed: int = 0  # all sampling is deterministic given the seed

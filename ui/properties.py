@@ -71,7 +71,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
     error_threshold: FloatProperty(
         name="Error", default=0.01, min=1e-6, max=1.0, precision=4,
         description="Target relative error of the (importance-weighted) solution")
-    max_elements: IntProperty(name="Max Elements", default=500_000, min=0,
+    max_elements: IntProperty(name="Max Elements", default=0, min=0,
                               description="Element budget; refinement stops there. 0 = a tenth of the memory "
                                           "available when the bake starts, which also caps larger numbers")
     max_links: IntProperty(name="Max Links", default=0, min=0,

@@ -118,9 +118,13 @@ def build(bs):
 
 
 class CyclesBaker:
-    def __init__(self, bs):
+    """``bake_objects``: indices into ``bs.objects`` to bake (default all); the rest only take part
+    in the light transport, and ``bake`` returns the baked objects' vertices only, in order."""
+
+    def __init__(self, bs, bake_objects=None):
         self.bs = bs
-        self.objects = build(bs)
+        obs = build(bs)
+        self.objects = obs if bake_objects is None else [obs[k] for k in bake_objects]
 
     def bake(self, samples, seed):
         scene = bpy.context.scene

@@ -72,3 +72,25 @@ def test_scenes_convert_to_solver_input():
         # each corner's normal agrees with its vertex's normal (planar faces), so the POINT average is well posed
         assert (np.einsum("ij,ij->i", pts.normals, nrm[corner_vertex]) > 0.99).all(), name
         assert bench_scenes.triangle_count(bs) <= 8000, name  # the furnished interior (issue 7) is the largest
+
+
+def test_scaling_interior_is_well_posed_for_cycles():
+    """bench_scale's interior at 3 rooms: object names unique (the Cycles bake selects by object),
+    no two faces coincide (coincident sheets, as the doorway walls once were, bake black in Cycles:
+    its rays start on the other sheet; centroids compared to 1e-9 m, far below the 10 cm walls),
+    and every face's baked side faces into the building (the shell once faced out, so its vertices
+    baked the unlit outside): 1 cm along the normal from each centroid stays inside the rooms."""
+    import bench_scale
+
+    bs = bench_scale.interior_bench(3, 4)
+    names = [o.name for o in bs.objects]
+    assert len(set(names)) == len(names)
+    quads = np.concatenate([np.asarray(o.vertices)[np.asarray(o.faces)] for o in bs.objects])
+    cent = quads.mean(axis=1)
+    assert len(np.unique(np.round(cent, 9), axis=0)) == len(cent)
+    nrm = np.cross(quads[:, 1] - quads[:, 0], quads[:, 3] - quads[:, 0])
+    p = cent + 0.01 * nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    L, W, H = bench_scale.ROOM
+    assert ((p > 0) & (p < [3 * L, W, H])).all()
+    scene, *_ = bench_scenes.to_solver(bs)
+    assert len(scene.triangles) == 2 * len(cent)

@@ -26,7 +26,7 @@ TOLERANCE = 0.02
 # Solver settings for the comparison: what a user would pick for a final bake.
 ERROR_THRESHOLD = 0.05
 TIME_LIMIT = 120.0
-MAX_ELEMENTS = 500_000  # the add-on's default, not the plumbing tests' small budget
+MAX_ELEMENTS = 0  # the add-on's default (from the memory), not the plumbing tests' small budget
 
 pytestmark = pytest.mark.skipif(not os.path.exists(REFERENCE), reason="Cornell reference not made yet")
 

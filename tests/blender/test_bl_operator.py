@@ -14,7 +14,7 @@ def test_enabled_with_documented_defaults(fresh):
     assert bpy.types.RADIOSITY_OT_bake.bl_options == {"REGISTER", "UNDO"}
     assert (s.target, s.quantity, s.use_importance, s.attribute_name, s.domain, s.selection) == \
         ("VERTEX_COLORS", "COMBINED", True, "Radiosity", "POINT", "SELECTED")
-    assert s.error_threshold > 0 and s.max_elements > 0 and s.time_limit == 0.0 and s.report_path == ""
+    assert s.error_threshold > 0 and s.max_elements == 0 and s.time_limit == 0.0 and s.report_path == ""
     assert hasattr(bpy.types, "RENDER_PT_radiosity_bake")
 
 
