@@ -137,6 +137,14 @@ def reference(rooms, cells, samples, bs, baked, log):
     return a.astype(float), b.astype(float), p
 
 
+def scored(x, ref, keep, view):
+    """run.py's metrics plus the bias: the in-view sum of x over the reference's."""
+    m = metrics(x, ref, keep, view)
+    v = keep & view
+    m["bias_view"] = float(x[v].sum() / ref.values[v].sum() - 1.0)
+    return m
+
+
 def run_size(rooms, args, log):
     """Ours at every threshold and Cycles' sweep on one size: rows and the facts of the size."""
     bs = bench_scale.interior_bench(rooms, args.cells)
@@ -155,7 +163,7 @@ def run_size(rooms, args, log):
         for eps in args.errors:
             f = os.path.join(tmp, f"ours{eps}.npy")
             r = spawn(rooms, args.cells, "--child-ours", eps, f)
-            m = metrics(np.load(f), ref, keep_r, view_r)
+            m = scored(np.load(f), ref, keep_r, view_r)
             out_rows.append({"method": "ours", "param": eps, **r, **m})
             log(f"ours eps {eps}: {r['seconds']:.1f} s, {r['peak_mb']:.0f} MB, in view {pct(m['err_view'])} "
                 f"(raw {pct(m['err_view_raw'])}), estimated {pct(r['estimated_error'])}")
@@ -164,7 +172,7 @@ def run_size(rooms, args, log):
         r = spawn(rooms, args.cells, "--child-cycles", json.dumps(bakes), f)
         d = np.load(f)
         for k, bk in enumerate(r["bakes"]):
-            m = metrics(d[f"v{k}"].astype(float), ref, keep_r, view_r)
+            m = scored(d[f"v{k}"].astype(float), ref, keep_r, view_r)
             out_rows.append({"method": "Cycles", "param": bk["spp"], "seconds": bk["seconds"],
                              "peak_mb": r["peak_mb"], **m})
             log(f"Cycles {bk['spp']} spp: {bk['seconds']:.1f} s, in view {pct(m['err_view'])} "
@@ -200,11 +208,13 @@ def size_table(size):
     lines = [f"**{size['rooms']} rooms, {size['triangles']} triangles**, {size['vertices']} vertices, "
              f"{size['in_view']} in view; reference {size['reference']} on the {size['cycles_vertices']} vertices "
              f"of the seen grids, in-view noise {pct(size['noise_view'])}", "",
-             "| method | setting | seconds | peak MB | in-view error | raw | estimated |", "|---|---|---|---|---|---|---|"]
+             "| method | setting | seconds | peak MB | in-view error | raw | bias | estimated |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in size["rows"]:
         ours = r["method"] == "ours"
         lines.append(f"| {r['method']} | {'ε ' + str(r['param']) if ours else str(r['param']) + ' spp, seen grids'} | "
                      f"{r['seconds']:.1f} | {r['peak_mb']:.0f} | {pct(r['err_view'])} | {pct(r['err_view_raw'])} | "
+                     f"{r['bias_view'] * 100:+.2f} % | "
                      f"{pct(r['estimated_error']) if ours else '–'} |")
     return "\n".join(lines)
 
