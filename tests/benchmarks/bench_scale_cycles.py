@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import resource
 import subprocess
@@ -70,7 +69,7 @@ def child_ours(rooms, cells, eps, out):
     from solver import Settings, bake
 
     bs = bench_scale.interior_bench(rooms, cells)
-    (_, _, obj, _), _, baked, rows = seen_grids(bs)
+    *_, rows = seen_grids(bs)
     scene, pts, corner_vertex, nv = bench_scenes.to_solver(bs)
     t0 = time.perf_counter()
     res = bake(scene, pts, Settings(use_importance=True, error_threshold=eps))
