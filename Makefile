@@ -6,7 +6,7 @@
 #   make wheels        download the embreex wheels the manifest lists into wheels/
 #   make bench-solver  the solver benchmark
 #   make test-cornell  just the two Cornell-vs-Cycles add-on bakes (~1 min; also in make test)
-#   make bench-scale   time and peak memory vs triangle count (issue 7 sizes 4k/11k/49k/197k: SCALE_ARGS="--sizes 1 3 13 53 --cells 16", ~7 min)
+#   make bench-scale   time and peak memory vs triangle count (issue 7 sizes 4k/11k/47k/192k: SCALE_ARGS="--sizes 1 3 13 53 --cells 16", ~8 min)
 #   make bench-scale-cycles  the scaling interior's in-view error, ours and Cycles' (SCALE_CYCLES_ARGS="--rooms 53", ~1 h with its reference)
 #   make bench         error vs time against Cycles (docs/benchmarks.md); BENCH_ARGS=--quick for a smoke run
 #   make test-bpy42    the Blender tests under bpy 4.2 LTS (second venv, .venv-bpy42)
