@@ -39,7 +39,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-sys.path[:0] = [ROOT, HERE, os.path.join(ROOT, "tests", "solver")]
+sys.path[:0] = [ROOT, HERE]
 
 import bench_reference  # noqa: E402
 import bench_scale  # noqa: E402
