@@ -39,6 +39,7 @@ MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
+UNSURE_LIMIT = 2 ** 0.5  # most one side of a link's unsure part is scaled by: both, 2x (G within G +- unsure)
 CLOSURE_ITERATIONS = 60
 CLOSURE_TOLERANCE = 1e-7
 COARSE_ADMISSIBLE = 1.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept)
@@ -253,28 +254,50 @@ def _face_ends(v, tris):
     return ~continues.reshape(-1, 3)
 
 
-def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
-    """(n,) symmetric scaling d of the transport, S -> D S D, so that each leaf patch's form
-    factors sum to 1 - (its escaping fraction).
+def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None):
+    """(unsure_scale, scale), each (n,) and set on t: the closure of the transport, so that each leaf
+    patch's form factors sum to 1 - (its escaping fraction).
 
     Quadrature, visibility sampling and the cluster formula leave row sums a little off; at
-    rho = 0.999 an excess of 1e-3 would double B. Scaling both sides of every link keeps the
-    operator symmetric (so the solve stays SPD and exactly adjoint) and, because its columns
-    then close too, conserves energy: a closed box holds emitted / (1 - rho) exactly
-    (symmetric Sinkhorn-Knopp iteration). It converges linearly, so a refinement round starts
-    from the round before's scaling (start: a new leaf takes its parent's); rows held at
-    CLOSURE_LIMIT that still want more are left out of the convergence test.
+    rho = 0.999 an excess of 1e-3 would double B. A symmetric scaling (S -> D S D, symmetric
+    Sinkhorn-Knopp) closes every row and keeps the operator symmetric (the solve stays SPD
+    and exactly adjoint); because its columns then close too, it conserves energy: a closed
+    box holds emitted / (1 - rho) exactly.
+
+    Scaling a whole row also scales the links that are right, though, and moves light where
+    the wrong ones should have sent it: a ceiling element over a lamp 5 cm under it sees the
+    lamp exactly and the room through the gap by a few shadow rays; scaled whole, its exact
+    lamp share grew or shrank with its gap share's error, and the room came out 0.84 % bright.
+    So the closure first rescales only what the links are unsure of (Links.unsure: S - U +
+    D_u U D_u), each end by at most UNSURE_LIMIT (a link then stays within its own error
+    bound; a larger limit took that room to +0.07 % but made a refinement round of a stiff
+    box jump 0.3 %), then closes what is left with the whole-row scaling (+0.53 % there).
+    Both converge linearly, so a round starts from the round before's (start: (n, 2), a new
+    leaf takes its parent's); rows held at CLOSURE_LIMIT that still want more are left out
+    of the convergence test.
     """
     target = np.clip(1.0 - escape, 0.0, 1.0)
-    d = np.ones(t.n) if start is None else start.copy()
-    for _ in range(CLOSURE_ITERATIONS):
-        rows = d * t.push(t.gather(d))
-        ratio = np.where(rows > 1e-12, target / np.maximum(rows, 1e-12), 1.0)
-        free = (d < CLOSURE_LIMIT) | (ratio < 1)
-        d = np.clip(d * np.sqrt(ratio), 0.0, CLOSURE_LIMIT)
-        if np.abs(ratio - 1)[free].max(initial=0.0) < CLOSURE_TOLERANCE:
-            break
-    return d
+    u = np.ones(t.n) if start is None else start[:, 0].copy()
+    d = np.ones(t.n) if start is None else start[:, 1].copy()
+    t.unsure_scale, t.scale = None, None
+    sure = t.push(t.gather(np.ones(t.n), t.sure))
+    want = target - sure  # what the unsure part of each row should sum to
+
+    def sinkhorn(x, rows_of, goal, limit):
+        for _ in range(CLOSURE_ITERATIONS):
+            rows = rows_of(x)
+            ratio = np.where(rows > 1e-12, np.maximum(goal, 0.0) / np.maximum(rows, 1e-12), 1.0)
+            free = (x < limit) | (ratio < 1)
+            x = np.clip(x * np.sqrt(ratio), 0.0, limit)
+            if np.abs(ratio - 1)[free].max(initial=0.0) < CLOSURE_TOLERANCE:
+                break
+        return x
+
+    u = sinkhorn(u, lambda x: x * t.push(t.gather(x, t.unsure)), want, UNSURE_LIMIT)
+    t.unsure_scale = u
+    d = sinkhorn(d, lambda x: x * t.push_apply(x), target, CLOSURE_LIMIT)
+    t.scale = d
+    return u, d
 
 
 def _unit_bary(b):
@@ -530,8 +553,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             start = None
             if scale_prev is not None:
                 was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
-                start = scale_prev[was].reshape(-1)
-            t.scale = _closure(t, escape[leaves].reshape(-1), start)
+                start = scale_prev[was].reshape(-1, 2)
+            t.unsure_scale, t.scale = _closure(t, escape[leaves].reshape(-1), start)
             r = None
             if hits is not None:
                 pos = np.full(len(h), -1)
@@ -571,7 +594,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             return where[h.locate(root_ids, bary)]
 
         b_node_prev = None
-        scale_prev = None  # (elements, 2) the round before's closure scaling of each leaf side
+        scale_prev = None  # (elements, 2 sides, 2) the round before's closure scalings of each leaf side
         point_change = []  # per round: the change it made at the bake points (reported)
         bake_in_view = None if in_view is None else in_view[2 * bake_root + bake_side]
         eps = None
@@ -582,8 +605,8 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         for rnd in range(MAX_ROUNDS + 1):
             t, rho, emitted, r = system(links, scale_prev)
             leaves = t.leaves
-            scale_prev = np.ones((len(h), 2))
-            scale_prev[leaves] = t.scale.reshape(-1, 2)
+            scale_prev = np.ones((len(h), 2, 2))
+            scale_prev[leaves] = np.stack([t.unsure_scale, t.scale], 1).reshape(-1, 2, 2)
             # radiosity starts from the round before (a new leaf from its parent's value);
             # importance from R / d, which keeps it exactly 0 where no path from a camera leads
             # (started from the round before, such patches came out at -1e-22)

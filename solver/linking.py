@@ -31,22 +31,26 @@ class Links:
     si: np.ndarray  # (L,) side of i facing j (0 front, 1 back)
     sj: np.ndarray
     G: np.ndarray  # (L,) throughput with visibility, m^2
-    dG: np.ndarray  # (L,) error estimate of G, m^2
+    dG: np.ndarray  # (L,) error estimate of G, m^2 (the refinement oracle's: with the basis error)
+    unsure: np.ndarray  # (L,) the part of G its own estimate is unsure of (sampled visibility,
+    #                     quadrature, cluster formula), m^2: what the closure may rescale
+
+    FIELDS = ("i", "j", "si", "sj", "G", "dG", "unsure")
 
     @classmethod
     def empty(cls):
         z = np.zeros(0, dtype=np.int64)
-        return cls(z, z.copy(), z.astype(np.int8), z.astype(np.int8), np.zeros(0), np.zeros(0))
+        return cls(z, z.copy(), z.astype(np.int8), z.astype(np.int8), np.zeros(0), np.zeros(0), np.zeros(0))
 
     def __len__(self):
         return len(self.G)
 
     def extend(self, other: "Links"):
-        for name in ("i", "j", "si", "sj", "G", "dG"):
+        for name in self.FIELDS:
             setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)]))
 
     def take(self, keep: np.ndarray) -> "Links":
-        return Links(self.i[keep], self.j[keep], self.si[keep], self.sj[keep], self.G[keep], self.dG[keep])
+        return Links(*(getattr(self, name)[keep] for name in self.FIELDS))
 
 
 def straddles(h: Hierarchy, e, plane_of):
@@ -139,11 +143,12 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
     # constant elements misrepresent a close, strong transfer (corners): the error of the
     # piecewise-constant basis grows like (size / distance)^2 times the transfer itself
     small_ratio = h.size[a] / np.maximum(np.linalg.norm(cb - ca, axis=1), 1e-300)
-    dG = dg0 * vis + g0 * partial * 0.5 + G * across + G * np.minimum(small_ratio, 1.0) ** 2
+    unsure = np.minimum(dg0 * vis + g0 * partial * 0.5 + G * across, G)
+    dG = unsure + G * np.minimum(small_ratio, 1.0) ** 2
     si_out = np.where(swap, side_b, side_a)
     sj_out = np.where(swap, side_a, side_b)
     keep = g0 > 0
-    return Links(i[keep], j[keep], si_out[keep], sj_out[keep], G[keep], dG[keep])
+    return Links(i[keep], j[keep], si_out[keep], sj_out[keep], G[keep], dG[keep], unsure[keep])
 
 
 def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, strata) -> np.ndarray:
@@ -203,13 +208,14 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
         split = partial if loose is None else partial & ~loose[live]
         partial_out.extend([live[split], int((partial & ~split).sum())])  # and how many were spared
         ok = ~split
-    return Links(i[ok], j[ok], si[ok].astype(np.int8), sj[ok].astype(np.int8), G[ok], dG[ok])
+    return Links(i[ok], j[ok], si[ok].astype(np.int8), sj[ok].astype(np.int8), G[ok], dG[ok],
+                 np.minimum(dG, G)[ok])
 
 
 def concat(parts) -> Links:
     if not parts:
         return Links.empty()
-    return Links(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("i", "j", "si", "sj", "G", "dG")))
+    return Links(*(np.concatenate([getattr(p, k) for p in parts]) for k in Links.FIELDS))
 
 
 def evaluate(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, reporter=None) -> Links:

@@ -55,9 +55,12 @@ class Transport:
         self.pi = np.where(links.i >= 0, 2 * links.i + links.si, self.n_elem - 1 - links.i)
         self.pj = np.where(links.j >= 0, 2 * links.j + links.sj, self.n_elem - 1 - links.j)
         self.G = links.G
+        self.unsure = links.unsure
+        self.sure = links.G - links.unsure
         self.root_patch = np.repeat(2 * h.root[self.leaves], 2) + np.tile([0, 1], len(self.leaves))
         self.root_of_node = np.repeat(2 * h.root, 2) + np.tile([0, 1], len(h))
-        self.scale = None  # (n,) closure scaling of both ends of the transport (bake._closure)
+        self.scale = None  # (n,) closure scaling of both ends of the transport (bake._closure) ...
+        self.unsure_scale = None  # (n,) ... and first of the unsure part of each link
         self.threads = 1  # for gather's two directions
 
     def _up(self, node_sums: np.ndarray) -> np.ndarray:
@@ -81,14 +84,15 @@ class Transport:
         cl = np.stack([self._up(w[:, c]) for c in range(el.shape[1])], 1) / self.area_node[self.n_elem:, None]
         return np.concatenate([el, cl])
 
-    def gather(self, x: np.ndarray) -> np.ndarray:
-        """Irradiance-like flux per patch (n_nodes,): sum over links of G * pulled x (the two
-        directions on two threads when there are many links; the same sums either way)."""
+    def gather(self, x: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
+        """Irradiance-like flux per patch (n_nodes,): sum over links of G (or `weight`) * pulled x
+        (the two directions on two threads when there are many links; the same sums either way)."""
         xb = self.pull(x)
+        w = self.G if weight is None else weight
 
         def one_way(_, ends, _gen):
             to, src = ends
-            return np.bincount(to, weights=self.G * xb[src], minlength=self.n_nodes)
+            return np.bincount(to, weights=w * xb[src], minlength=self.n_nodes)
 
         threads = self.threads if len(self.G) >= PARALLEL_LINKS else 1
         there, back = map_chunks(one_way, [(self.pi, self.pj), (self.pj, self.pi)], None, threads)
@@ -101,11 +105,18 @@ class Transport:
         return (np.bincount(self.anc_leaf, weights=e[:self.n_elem][self.anc_node], minlength=self.n)
                 + from_clusters[self.root_patch])
 
+    def push_apply(self, x: np.ndarray) -> np.ndarray:
+        """Irradiance (n,) at the leaves from x (n,), with the unsure part's scaling if set."""
+        if self.unsure_scale is None:
+            return self.push(self.gather(x))
+        u = self.unsure_scale
+        return self.push(self.gather(x, self.sure)) + u * self.push(self.gather(u * x, self.unsure))
+
     def apply(self, x: np.ndarray) -> np.ndarray:
-        """S x for one channel (n,), with the closure's symmetric scaling D S D if set."""
+        """S x for one channel (n,), with the closure's scalings if set: D (S - U + D_u U D_u) D."""
         if self.scale is None:
-            return self.area_leaf * self.push(self.gather(x))
-        return self.scale * self.area_leaf * self.push(self.gather(self.scale * x))
+            return self.area_leaf * self.push_apply(x)
+        return self.scale * self.area_leaf * self.push_apply(self.scale * x)
 
     def irradiance(self, b: np.ndarray) -> np.ndarray:
         """(n, C) irradiance at leaf patches from radiosity b (n, C)."""
@@ -116,7 +127,7 @@ class Transport:
         ``solved_irradiance`` and drop the link arrays, the bake's largest (24 bytes a link,
         0.5 GB at 22M links), which the final gather and later gathers do not need."""
         self.solved_irradiance = self.irradiance(b)
-        self.pi = self.pj = self.G = None
+        self.pi = self.pj = self.G = self.sure = self.unsure = None
 
     def apply_each(self, b: np.ndarray) -> np.ndarray:
         return np.stack([self.apply(b[:, c]) for c in range(b.shape[1])], 1)

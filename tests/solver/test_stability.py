@@ -602,10 +602,12 @@ def test_the_element_budget_is_used_and_named_only_when_reached():
     each chosen link, and an element split before makes none): a bake stopped by the budget has
     used it, and one whose threshold is met first says that. The count before, both ends of
     every chosen link, stopped this room at 1230 of 3000 elements and still named the budget.
-    Bars: at least 95 % of the budget used (a round's last splits may not fit in it)."""
+    Bars: at least 95 % of the budget used (a round's last splits may not fit in it). Error
+    0.02 wants more than 3000 (0.05 met its threshold at 1346 elements once the closure
+    rescaled the links' unsure parts first)."""
     s = lit_room(n=4).scene()
     pts = centroid_points(s)
-    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.05, max_elements=3000))
+    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.02, max_elements=3000))
     assert full.report["stop_reason"] == "element budget reached"
     assert 0.95 * 3000 <= full.report["totals"]["elements"] <= 3000
     loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.2, max_elements=3000))
