@@ -271,7 +271,7 @@ def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None):
     So the closure first rescales only what the links are unsure of (Links.unsure: S - U +
     D_u U D_u), each end by at most UNSURE_LIMIT (a link then stays within its own error
     bound; a larger limit took that room to +0.07 % but made a refinement round of a stiff
-    box jump 0.3 %), then closes what is left with the whole-row scaling (+0.53 % there).
+    box jump 0.3 %), then closes what is left with the whole-row scaling (+0.58 % there).
     Both converge linearly, so a round starts from the round before's (start: (n, 2), a new
     leaf takes its parent's); rows held at CLOSURE_LIMIT that still want more are left out
     of the convergence test.
