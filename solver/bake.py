@@ -266,8 +266,8 @@ def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None):
 
     Scaling a whole row also scales the links that are right, though, and moves light where
     the wrong ones should have sent it: a ceiling element over a lamp 5 cm under it sees the
-    lamp exactly and the room through the gap by a few shadow rays; scaled whole, its exact
-    lamp share grew or shrank with its gap share's error, and the room came out 0.84 % bright.
+    lamp through quadrature and the room through the gap by a few shadow rays; scaled whole,
+    its lamp share grew or shrank with its gap share's error, and the room came out 0.84 % bright.
     So the closure first rescales only what the links are unsure of (Links.unsure: S - U +
     D_u U D_u), each end by at most UNSURE_LIMIT (a link then stays within its own error
     bound; a larger limit took that room to +0.07 % but made a refinement round of a stiff
