@@ -279,7 +279,7 @@ def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None):
     target = np.clip(1.0 - escape, 0.0, 1.0)
     u = np.ones(t.n) if start is None else start[:, 0].copy()
     d = np.ones(t.n) if start is None else start[:, 1].copy()
-    t.unsure_scale, t.scale = None, None
+    t.unsure_scale = t.scale = None
     sure = t.push(t.gather(np.ones(t.n), t.sure))
     want = target - sure  # what the unsure part of each row should sum to
 
@@ -554,7 +554,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if scale_prev is not None:
                 was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
                 start = scale_prev[was].reshape(-1, 2)
-            t.unsure_scale, t.scale = _closure(t, escape[leaves].reshape(-1), start)
+            _closure(t, escape[leaves].reshape(-1), start)  # sets t.unsure_scale and t.scale
             r = None
             if hits is not None:
                 pos = np.full(len(h), -1)
