@@ -15,6 +15,7 @@ from .estimate import pick, point_error, relative_rms, solution_part
 from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
+from .closure import close
 from .cluster import Clusters, build_clusters, patch_groups
 from .budget import element_budget, link_budget
 from .linking import PRETEST_STRATA, Relevance, initial_links, link_errors, new_elements, refine, split_plan
@@ -38,10 +39,6 @@ REFINE_SHARE = 0.05  # each round refines at least this share of the links (the 
 MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change scaled up to it
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
-CLOSURE_LIMIT = 1.25  # most one side of a link is scaled by
-UNSURE_LIMIT = 2 ** 0.5  # most one side of a link's unsure part is scaled by: both, 2x (G within G +- unsure)
-CLOSURE_ITERATIONS = 60
-CLOSURE_TOLERANCE = 1e-7
 COARSE_ADMISSIBLE = 1.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept)
 RELEVANT_SHARE = 0.1  # of the error threshold, summed over the coarse links: what unsplit first links may hold
 CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
@@ -252,52 +249,6 @@ def _face_ends(v, tris):
     continues = np.zeros(len(edge), dtype=bool)
     continues[me[same]] = True
     return ~continues.reshape(-1, 3)
-
-
-def _closure(t: Transport, escape: np.ndarray, start: np.ndarray | None = None):
-    """(unsure_scale, scale), each (n,) and set on t: the closure of the transport, so that each leaf
-    patch's form factors sum to 1 - (its escaping fraction).
-
-    Quadrature, visibility sampling and the cluster formula leave row sums a little off; at
-    rho = 0.999 an excess of 1e-3 would double B. A symmetric scaling (S -> D S D, symmetric
-    Sinkhorn-Knopp) closes every row and keeps the operator symmetric (the solve stays SPD
-    and exactly adjoint); because its columns then close too, it conserves energy: a closed
-    box holds emitted / (1 - rho) exactly.
-
-    Scaling a whole row also scales the links that are right, though, and moves light where
-    the wrong ones should have sent it: a ceiling element over a lamp 5 cm under it sees the
-    lamp through quadrature and the room through the gap by a few shadow rays; scaled whole,
-    its lamp share grew or shrank with its gap share's error, and the room came out 0.84 % bright.
-    So the closure first rescales only what the links are unsure of (Links.unsure: S - U +
-    D_u U D_u), each end by at most UNSURE_LIMIT (a link then stays within its own error
-    bound; a larger limit took that room to +0.07 % but made a refinement round of a stiff
-    box jump 0.3 %), then closes what is left with the whole-row scaling (+0.58 % there).
-    Both converge linearly, so a round starts from the round before's (start: (n, 2), a new
-    leaf takes its parent's); rows held at CLOSURE_LIMIT that still want more are left out
-    of the convergence test.
-    """
-    target = np.clip(1.0 - escape, 0.0, 1.0)
-    u = np.ones(t.n) if start is None else start[:, 0].copy()
-    d = np.ones(t.n) if start is None else start[:, 1].copy()
-    t.unsure_scale = t.scale = None
-    sure = t.push(t.gather(np.ones(t.n), t.sure))
-    want = target - sure  # what the unsure part of each row should sum to
-
-    def sinkhorn(x, rows_of, goal, limit):
-        for _ in range(CLOSURE_ITERATIONS):
-            rows = rows_of(x)
-            ratio = np.where(rows > 1e-12, np.maximum(goal, 0.0) / np.maximum(rows, 1e-12), 1.0)
-            free = (x < limit) | (ratio < 1)
-            x = np.clip(x * np.sqrt(ratio), 0.0, limit)
-            if np.abs(ratio - 1)[free].max(initial=0.0) < CLOSURE_TOLERANCE:
-                break
-        return x
-
-    u = sinkhorn(u, lambda x: x * t.push(t.gather(x, t.unsure)), want, UNSURE_LIMIT)
-    t.unsure_scale = u
-    d = sinkhorn(d, lambda x: x * t.push_apply(x), target, CLOSURE_LIMIT)
-    t.scale = d
-    return u, d
 
 
 def _unit_bary(b):
@@ -554,7 +505,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if scale_prev is not None:
                 was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
                 start = scale_prev[was].reshape(-1, 2)
-            _closure(t, escape[leaves].reshape(-1), start)  # sets t.unsure_scale and t.scale
+            close(t, escape[leaves].reshape(-1), start, float(rho_c.max(initial=0.0)))  # sets t.unsure_scale, t.scale
             r = None
             if hits is not None:
                 pos = np.full(len(h), -1)

@@ -59,7 +59,7 @@ class Transport:
         self.sure = links.G - links.unsure
         self.root_patch = np.repeat(2 * h.root[self.leaves], 2) + np.tile([0, 1], len(self.leaves))
         self.root_of_node = np.repeat(2 * h.root, 2) + np.tile([0, 1], len(h))
-        self.scale = None  # (n,) closure scaling of both ends of the transport (bake._closure) ...
+        self.scale = None  # (n,) closure scaling of both ends of the transport (closure.close) ...
         self.unsure_scale = None  # (n,) ... and first of the unsure part of each link
         self.threads = 1  # for gather's two directions
 

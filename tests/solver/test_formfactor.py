@@ -65,12 +65,12 @@ def test_closure_of_a_cube(monkeypatch):
 
 
 def test_closure_scaling_closes_rows_and_resumes_from_a_start():
-    """bake._closure scales a closed box's transport so every patch's form factors sum to 1
-    (within 1e-6: the Sinkhorn iteration's CLOSURE_TOLERANCE is 1e-7, and a closed box has no
+    """closure.close scales a closed box's transport so every patch's form factors sum to 1
+    (within 1e-6: at rho 0.999 the balancing closes rows to 1e-7, and a closed box has no
     rows held at CLOSURE_LIMIT), and a refinement round that starts from the result it
     already has stops at once with the same scalings (the warm start between rounds: one
     gather for the sure rows, one for the unsure part's test, two for the whole rows')."""
-    from solver.bake import _closure
+    from solver.closure import close
 
     s = Builder().box((0, 0, 0), (1, 1, 1), n=2).scene()
     h = Hierarchy(s.vertices[s.triangles])
@@ -79,14 +79,14 @@ def test_closure_scaling_closes_rows_and_resumes_from_a_start():
     links, _ = initial_links(h, cl, caster, np.random.default_rng(0))
     t = Transport(h, links, cl)
     closed = np.zeros(t.n)
-    t.unsure_scale, t.scale = _closure(t, closed)
+    t.unsure_scale, t.scale = close(t, closed)
     rows = t.apply(np.ones(t.n)) / t.area_leaf
     inner = rows[0::2]  # the box's inside; the outside sides see nothing and stay unscaled
     assert np.abs(inner - 1).max() < 1e-6
     calls = []
     gather = t.gather
     t.gather = lambda *a: calls.append(1) or gather(*a)
-    again = _closure(t, closed, np.stack([t.unsure_scale, t.scale], 1))
+    again = close(t, closed, np.stack([t.unsure_scale, t.scale], 1))
     assert len(calls) <= 4
     assert np.abs(again[0] - t.unsure_scale).max() < 1e-6 and np.abs(again[1] - t.scale).max() < 1e-6
 
@@ -96,7 +96,7 @@ def test_closure_rescales_the_unsure_part_and_leaves_the_rest():
     the closure takes the excess out of the unsure half alone: rows close to 1e-6 and the
     whole-row scaling stays at 1 within 1e-6 (scaling whole rows would move light along links
     that are right: a ceiling over a lamp 5 cm under it baked a room 0.8 % bright)."""
-    from solver.bake import _closure
+    from solver.closure import close
 
     s = Builder().box((0, 0, 0), (1, 1, 1), n=2).scene()
     h = Hierarchy(s.vertices[s.triangles])
@@ -105,7 +105,7 @@ def test_closure_rescales_the_unsure_part_and_leaves_the_rest():
     links.G = links.G * 1.05
     links.unsure = 0.5 * links.G
     t = Transport(h, links, cl)
-    u, d = _closure(t, np.zeros(t.n))
+    u, d = close(t, np.zeros(t.n))
     inner = slice(0, None, 2)
     assert np.abs(t.apply(np.ones(t.n))[inner] / t.area_leaf[inner] - 1).max() < 1e-6
     assert np.abs(d[inner] - 1).max() < 1e-6
