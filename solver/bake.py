@@ -15,7 +15,7 @@ from .estimate import pick, point_error, relative_rms, solution_part
 from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
-from .closure import close
+from .closure import ROW_SHARE, close
 from .cluster import Clusters, build_clusters, patch_groups
 from .budget import element_budget, link_budget
 from .linking import PRETEST_STRATA, Relevance, initial_links, link_errors, new_elements, refine, split_plan
@@ -39,8 +39,11 @@ REFINE_SHARE = 0.05  # each round refines at least this share of the links (the 
 MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change scaled up to it
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
-COARSE_ADMISSIBLE = 1.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept)
-RELEVANT_SHARE = 0.1  # of the error threshold, summed over the coarse links: what unsplit first links may hold
+COARSE_ADMISSIBLE = 2.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept): 1.9 links a patch
+# the coarse solve only weighs which pairs can matter: its rows close to ~1 % of B, its CG to 1e-5
+COARSE_ROW_SHARE = 1e-2
+COARSE_TOLERANCE = 1e-5
+RELEVANT_SHARE = 0.006  # of the error threshold's share of the response per root patch: what an unsplit pair may hold
 CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 
 
@@ -145,18 +148,19 @@ def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links
     pairs unsplit, 4 shadow rays each (cheap, and leaky, which spreads importance rather than
     hiding it), gives every root patch its reflectance x importance density and radiosity;
     each pair may then hold RELEVANT_SHARE of the error threshold's share of the response per
-    coarse link."""
+    root patch (0.1 per coarse link when the coarse links were finer, 16.5 a patch at 13 rooms;
+    per patch, the threshold no longer depends on how coarse they are)."""
     coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
                               max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE,
                               strata=PRETEST_STRATA)
-    t, rho, emitted, r = system(coarse)
-    b, psi, _, _, response, _ = _dual_solve(t, rho, emitted, r, None, ROUND_TOLERANCE, rep.check, caster.threads)
+    t, rho, emitted, r = system(coarse, row_share=COARSE_ROW_SHARE)
+    b, psi, _, _, response, _ = _dual_solve(t, rho, emitted, r, None, COARSE_TOLERANCE, rep.check, caster.threads)
     # nothing is split yet: the leaves are the root patches
     patch = (2 * h.root[t.leaves][:, None] + np.arange(2)).reshape(-1)
     weight, radiosity = np.zeros(t.n), np.zeros(t.n)
     weight[patch] = (rho * psi / t.area_leaf[:, None]).mean(axis=1)
     radiosity[patch] = np.maximum(b, 0.0).mean(axis=1)
-    threshold = RELEVANT_SHARE * error_threshold * max(response, 0.0) / max(len(coarse), 1)
+    threshold = RELEVANT_SHARE * error_threshold * max(response, 0.0) / max(t.n, 1)
     rel = Relevance.of_patches(clusters, weight, radiosity, threshold)
     rel.coarse_links = len(coarse)
     return rel
@@ -492,7 +496,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if trimmed:
                 rep.warn("link", f"{what} budget of {asked} is more than the memory available holds: {got}")
 
-        def system(links, scale_prev=None):
+        def system(links, scale_prev=None, row_share=ROW_SHARE):
             """The transport on the current leaves with its closure (a new leaf's scaling starts
             from its parent's), and per leaf patch reflectance, emission and detector values."""
             t = Transport(h, links, clusters)
@@ -505,7 +509,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if scale_prev is not None:
                 was = np.where(leaves < len(scale_prev), leaves, h.parent[leaves])
                 start = scale_prev[was].reshape(-1, 2)
-            close(t, escape[leaves].reshape(-1), start, float(rho_c.max(initial=0.0)))  # sets t.unsure_scale, t.scale
+            close(t, escape[leaves].reshape(-1), start, float(rho_c.max(initial=0.0)), row_share)  # sets scalings on t
             r = None
             if hits is not None:
                 pos = np.full(len(h), -1)
@@ -526,7 +530,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if relevance.loose_links:
                 report.skip("splitting", f"{relevance.loose_links} cluster pairs linked unsplit: a coarse solve "
                             f"bounds their importance-weighted error below {RELEVANT_SHARE:g} x the error "
-                            "threshold's share of the response per link")
+                            "threshold's share of the response per root patch")
         if capped:
             rep.warn("link", f"link budget of {max_links} reached while linking: {len(links)} coarse first links")
         report.add_stage("link")

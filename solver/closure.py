@@ -29,17 +29,19 @@ MAX_FORCING = 0.5  # a Newton step's linear solve stops at this share of its res
 STEP_RANGE = (0.5, 2.0)  # a Newton step changes a scaling by at most these factors
 
 
-def tolerance(max_reflectance: float) -> float:
-    """How closely the rows must close: a row error d moves B by ~ rho d / (1 - rho)."""
-    return max(MIN_TOLERANCE, ROW_SHARE * (1.0 - max_reflectance))
+def tolerance(max_reflectance: float, row_share: float = ROW_SHARE) -> float:
+    """How closely the rows must close for B to move by at most ~row_share: a row error d
+    moves B by ~ rho d / (1 - rho)."""
+    return max(MIN_TOLERANCE, row_share * (1.0 - max_reflectance))
 
 
-def close(t: Transport, escape: np.ndarray, start: np.ndarray | None = None, max_reflectance: float = 0.999):
+def close(t: Transport, escape: np.ndarray, start: np.ndarray | None = None, max_reflectance: float = 0.999,
+          row_share: float = ROW_SHARE):
     """(unsure_scale, scale), each (n,) and set on t: the closure of the transport, so that each
-    leaf patch's form factors sum to 1 - (its escaping fraction), to tolerance(max_reflectance).
+    leaf patch's form factors sum to 1 - (its escaping fraction), to tolerance(max_reflectance, row_share).
     Rounds start from the round before's scalings (start: (n, 2), a new leaf takes its
     parent's), which are close."""
-    tol = tolerance(max_reflectance)
+    tol = tolerance(max_reflectance, row_share)
     target = np.clip(1.0 - escape, 0.0, 1.0)
     u = np.ones(t.n) if start is None else start[:, 0].copy()
     d = np.ones(t.n) if start is None else start[:, 1].copy()
