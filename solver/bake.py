@@ -43,7 +43,7 @@ COARSE_ADMISSIBLE = 2.0  # the coarse solve's admissibility (cluster.ADMISSIBLE 
 # the coarse solve only weighs which pairs can matter: its rows close to ~1 % of B, its CG to 1e-5
 COARSE_ROW_SHARE = 1e-2
 COARSE_TOLERANCE = 1e-5
-RELEVANT_SHARE = 0.006  # of the error threshold's share of the response per root patch: what an unsplit pair may hold
+RELEVANT_SHARE = 0.003  # of the error threshold's share of the response per root patch: what an unsplit pair may hold
 CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 
 
@@ -148,8 +148,8 @@ def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links
     pairs unsplit, 4 shadow rays each (cheap, and leaky, which spreads importance rather than
     hiding it), gives every root patch its reflectance x importance density and radiosity;
     each pair may then hold RELEVANT_SHARE of the error threshold's share of the response per
-    root patch (0.1 per coarse link when the coarse links were finer, 16.5 a patch at 13 rooms;
-    per patch, the threshold no longer depends on how coarse they are)."""
+    root patch (per patch, the threshold does not depend on how coarse the coarse links are;
+    0.003 bakes 192k triangles with the in-view bias of the finer coarse links' 0.1 per link)."""
     coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
                               max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE,
                               strata=PRETEST_STRATA)
