@@ -187,7 +187,8 @@ def targets(out_rows, vertex_ratio):
     cyc = [r for r in out_rows if r["method"] == "Cycles"]
     ours = [r for r in out_rows if r["method"] == "ours"]
     big = max(cyc, key=lambda r: r["param"])
-    (s0, t0), (s1, t1) = [(r["param"], r["seconds"]) for r in sorted(cyc, key=lambda r: r["param"])[-2:]]
+    sweep = [(r["param"], r["seconds"]) for r in sorted(cyc, key=lambda r: r["param"])]
+    (s0, t0), (s1, t1) = sweep[-2:] if len(sweep) > 1 else [(0, 0.0)] + sweep  # one count: its fixed costs too
     per_spp = (t1 - t0) / (s1 - s0) if t1 > t0 else t1 / s1  # small scenes: fixed costs swamp the slope
     out = {}
     for target in TARGETS:

@@ -94,3 +94,18 @@ def test_scaling_interior_is_well_posed_for_cycles():
     assert ((p > 0) & (p < [3 * L, W, H])).all()
     scene, *_ = bench_scenes.to_solver(bs)
     assert len(scene.triangles) == 2 * len(cent)
+
+
+def test_scale_targets_from_a_single_cycles_count():
+    """bench_scale_cycles.targets with one Cycles sample count (it once needed two): the seen grids'
+    spp for 1 % follow 1/sqrt(spp) from that bake (2 % at 1000 spp -> 4000 spp), and the whole
+    scene's seconds per spp are that bake's own (fixed costs included: an upper bound)."""
+    import bench_scale_cycles
+
+    rows = [{"method": "Cycles", "param": 1000, "seconds": 10.0, "err_view": 0.02, "peak_mb": 100},
+            {"method": "ours", "param": 0.2, "seconds": 5.0, "err_view": 0.008, "peak_mb": 500}]
+    t = bench_scale_cycles.targets(rows, vertex_ratio=3.0)["0.01"]
+    assert t["cycles_spp"] == pytest.approx(4000)
+    assert t["cycles_seen_s"] == pytest.approx(40.0) and not t["cycles_seen_measured"]
+    assert t["cycles_whole_s"] == pytest.approx(120.0)
+    assert t["ours_s"] == pytest.approx(5.0) and t["ours_peak_mb"] == 500
