@@ -295,10 +295,17 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
     base = len(v)
     cut = np.zeros(n_in, dtype=bool)
     bounds = np.flatnonzero(np.concatenate([[True], ti[1:] != ti[:-1], [True]])) if len(ti) else np.zeros(1, int)
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    # each cut triangle in its own 2D frame (corner 0 at the origin) and that frame's inverse
+    rel = tv[ti[bounds[:-1]]] - tv[ti[bounds[:-1]], :1]
+    frame2 = np.stack([np.einsum("nkc,nc->nk", rel, e1[ti[bounds[:-1]]]),
+                       np.einsum("nkc,nc->nk", rel, e2[ti[bounds[:-1]]])], axis=2)  # (cut, 3, 2)
+    edges2 = np.stack([frame2[:, 1] - frame2[:, 0], frame2[:, 2] - frame2[:, 0]], axis=2)
+    det = edges2[:, 0, 0] * edges2[:, 1, 1] - edges2[:, 0, 1] * edges2[:, 1, 0]
+    inv2 = np.stack([np.stack([edges2[:, 1, 1], -edges2[:, 0, 1]], 1),
+                     np.stack([-edges2[:, 1, 0], edges2[:, 0, 0]], 1)], 1) / np.where(det == 0, 1.0, det)[:, None, None]
+    for n_cut, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
         t = ti[a]
-        o, x, y = tv[t, 0], e1[t], e2[t]
-        tri2 = np.stack([[(tv[t, k] - o) @ x, (tv[t, k] - o) @ y] for k in range(3)])
+        tri2 = frame2[n_cut]
         tol_line = 1e-6 * size[t]
         pieces = [tri2]
         for j in range(a, b):
@@ -310,16 +317,17 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
         if len(pieces) < 2:
             continue
         # barycentrics of every piece corner in the 2D triangle, fanned into triangles
-        inv = np.linalg.inv(np.column_stack([tri2[1] - tri2[0], tri2[2] - tri2[0]]))
+        inv = inv2[n_cut]
         tri_bary = []
         for poly in pieces:
             uv = (poly - tri2[0]) @ inv.T
-            bc = np.column_stack([1 - uv.sum(axis=1), uv])
+            bc = np.concatenate([1 - uv.sum(axis=1, keepdims=True), uv], axis=1)
+            after = np.arange(1, len(bc) + 1) % len(bc)  # each corner's successor round the polygon
             edge_parent.append(np.full(len(bc), ids[t]))
             edge_a.append(bc)
-            edge_b.append(np.roll(bc, -1, axis=0))
+            edge_b.append(bc[after])
             # the line each edge lies on, for how far the outline that cut it stands off the face
-            q = np.roll(poly, -1, axis=0)
+            q = poly[after]
             lines = np.arange(a, b)
             on = (np.abs(poly @ m2[lines].T - off[lines]) < tol_line) \
                 & (np.abs(q @ m2[lines].T - off[lines]) < tol_line)
@@ -375,8 +383,10 @@ def _coincident(split: Split, usable, prefer, diag):
     c = tv.mean(axis=1)
     pairs = _pairs(np.stack([c, c], 1), tv, tol, diag)
     y, x = pairs[:, 0], pairs[:, 1]  # piece x's centre in the cells of piece y
-    near = (x != y) & (np.abs(c[x] - 0.5 * (tv[y].min(axis=1) + tv[y].max(axis=1)))
-                       <= 0.5 * np.ptp(tv[y], axis=1) + tol[y, None]).all(axis=1)
+    y, x = y[x != y], x[x != y]
+    lo, hi = tv.min(axis=1), tv.max(axis=1)  # per piece, not per pair: pairs are ~50 a piece
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) + tol[:, None]
+    near = (np.abs(c[x] - mid[y]) <= half[y]).all(axis=1)
     x, y = x[near], y[near]
     ok = np.abs(np.einsum("nc,nc->n", n[x], n[y])) > FOLD_COS
     ok &= np.abs(np.einsum("nc,nc->n", c[x] - tv[y, 0], n[y])) <= tol[y]
