@@ -40,6 +40,7 @@ MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 COARSE_ADMISSIBLE = 2.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept): 1.9 links a patch
+# (1.4 bakes the Cornell box at 0.80 % in view instead of 0.94 %, but its coarse solve takes 2.2x as long at 192k)
 # the coarse solve only weighs which pairs can matter: its rows close to ~1 % of B, its CG to 1e-5
 COARSE_ROW_SHARE = 1e-2
 COARSE_TOLERANCE = 1e-5
