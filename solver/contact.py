@@ -296,9 +296,10 @@ def split_contacts(v: np.ndarray, tris: np.ndarray, usable: np.ndarray, prefer=N
     cut = np.zeros(n_in, dtype=bool)
     bounds = np.flatnonzero(np.concatenate([[True], ti[1:] != ti[:-1], [True]])) if len(ti) else np.zeros(1, int)
     # each cut triangle in its own 2D frame (corner 0 at the origin) and that frame's inverse
-    rel = tv[ti[bounds[:-1]]] - tv[ti[bounds[:-1]], :1]
-    frame2 = np.stack([np.einsum("nkc,nc->nk", rel, e1[ti[bounds[:-1]]]),
-                       np.einsum("nkc,nc->nk", rel, e2[ti[bounds[:-1]]])], axis=2)  # (cut, 3, 2)
+    cut_t = ti[bounds[:-1]]
+    rel = tv[cut_t] - tv[cut_t, :1]
+    frame2 = np.stack([np.einsum("nkc,nc->nk", rel, e1[cut_t]), np.einsum("nkc,nc->nk", rel, e2[cut_t])],
+                      axis=2)  # (cut, 3, 2)
     edges2 = np.stack([frame2[:, 1] - frame2[:, 0], frame2[:, 2] - frame2[:, 0]], axis=2)
     det = edges2[:, 0, 0] * edges2[:, 1, 1] - edges2[:, 0, 1] * edges2[:, 1, 0]
     inv2 = np.stack([np.stack([edges2[:, 1, 1], -edges2[:, 0, 1]], 1),
@@ -383,7 +384,8 @@ def _coincident(split: Split, usable, prefer, diag):
     c = tv.mean(axis=1)
     pairs = _pairs(np.stack([c, c], 1), tv, tol, diag)
     y, x = pairs[:, 0], pairs[:, 1]  # piece x's centre in the cells of piece y
-    y, x = y[x != y], x[x != y]
+    other = x != y
+    y, x = y[other], x[other]
     lo, hi = tv.min(axis=1), tv.max(axis=1)  # per piece, not per pair: pairs are ~50 a piece
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) + tol[:, None]
     near = (np.abs(c[x] - mid[y]) <= half[y]).all(axis=1)
