@@ -28,11 +28,10 @@ MAX_REFLECTANCE = 0.999
 ELEMENT_LIGHT_SAMPLES = 16
 POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
-# Refinement converges roughly geometrically (factor r ~ 0.75 per round on the Cornell box), so
-# the error left after a round that changed the solution by d is about d r / (1 - r) = 3 d.
-# The stopping rule keeps this cautious 3; the reported estimate uses the measured
-# estimate.SOLUTION_PER_CHANGE instead.
-CHANGE_TO_ERROR = 3.0
+# The error threshold is a target for the error the run report estimates at the bake points
+# (estimate.py): a bake stops after the round whose change d puts SOLUTION_PER_CHANGE x d at or
+# under it. (Until 2026-12-22 it stopped at 3 d, the patch error of a geometric refinement with
+# r = 0.75; the points' final gather leaves 0.6 d, so a threshold then was 5x one now.)
 EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off an edge where its face ends
 FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
@@ -44,7 +43,7 @@ COARSE_ADMISSIBLE = 2.0  # the coarse solve's admissibility (cluster.ADMISSIBLE 
 # the coarse solve only weighs which pairs can matter: its rows close to ~1 % of B, its CG to 1e-5
 COARSE_ROW_SHARE = 1e-2
 COARSE_TOLERANCE = 1e-5
-RELEVANT_SHARE = 0.003  # of the error threshold's share of the response per root patch: what an unsplit pair may hold
+RELEVANT_SHARE = 0.015  # of the error threshold's share of the response per root patch: what an unsplit pair may hold
 CORNER_INSET = 0.01  # of the way to the centre: where first_shot samples an element's corners
 
 
@@ -150,7 +149,8 @@ def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links
     hiding it), gives every root patch its reflectance x importance density and radiosity;
     each pair may then hold RELEVANT_SHARE of the error threshold's share of the response per
     root patch (per patch, the threshold does not depend on how coarse the coarse links are;
-    0.003 bakes 192k triangles with the in-view bias of the finer coarse links' 0.1 per link)."""
+    0.003 of the 5x larger thresholds before 2026-12-22 baked 192k triangles with the in-view
+    bias of the finer coarse links' 0.1 per link)."""
     coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
                               max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE,
                               strata=PRETEST_STRATA)
@@ -592,7 +592,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                     seen = seen * (psi > 0)
                 change = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
                 point_change.append(_change_at_points(t, b, prev, direct, rho, bake_patch, bake_in_view))
-                est = CHANGE_TO_ERROR * change
+                est = solution_part(change)
             b_node_prev = b_node[:t.n_elem]
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
@@ -608,7 +608,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             work_before = work
             # a round that grew the work less than MIN_GROWTH changed the solution less than a
             # full round would: its change counts scaled up to one of MIN_GROWTH (a loose
-            # threshold stops after a small round: the Cornell box at 0.2 after one), except
+            # threshold stops after a small round: the Cornell box at 0.04 after one), except
             # after a round a budget cut short (at 48.6k triangles the element budget held rounds
             # below that growth, and ten more rounds met the threshold in 70 % of the bake)
             stretch = 1.0 if cut else max((MIN_GROWTH - 1) / max(grew - 1, 1e-9), 1.0)

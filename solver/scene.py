@@ -124,7 +124,9 @@ class Settings:
     # with importance, the final gather runs only at points a camera sees (elsewhere the elements'
     # values stand, as they change no detector response); True gathers every point
     gather_unseen: bool = False
-    error_threshold: float = 0.02  # stop when a refinement round changes the importance-weighted solution less
+    # target relative error at the bake points (in view, with importance): refinement stops when the
+    # last round's change puts the estimate of what the hierarchy leaves (estimate.py) at or under it
+    error_threshold: float = 0.01
     # budgets, held to the memory available when the bake starts (solver.budget); 0 = the memory decides
     max_elements: int = 0  # element budget; refinement stops there and the report says so
     max_links: int = 0  # link budget (links take most of the memory)

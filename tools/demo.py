@@ -23,7 +23,7 @@ import ext  # noqa: E402
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--error", type=float, default=0.05)
+    ap.add_argument("--error", type=float, default=0.01)
     ap.add_argument("--time-limit", type=float, default=60.0, help="refinement seconds (0 = none)")
     ap.add_argument("--no-importance", action="store_true")
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))

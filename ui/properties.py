@@ -70,7 +70,8 @@ class RadiositySettings(bpy.types.PropertyGroup):
     camera_frame_step: IntProperty(name="Step", default=25, min=1)
     error_threshold: FloatProperty(
         name="Error", default=0.01, min=1e-6, max=1.0, precision=4,
-        description="Target relative error of the (importance-weighted) solution")
+        description="Target relative error of the baked light where the cameras look (all of it without "
+                    "importance): refinement stops when its estimate is below this. 0.01 = 1 %")
     max_elements: IntProperty(name="Max Elements", default=0, min=0,
                               description="Element budget; refinement stops there. 0 = a tenth of the memory "
                                           "available when the bake starts, which also caps larger numbers")

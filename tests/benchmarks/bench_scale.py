@@ -1,6 +1,6 @@
 """Scaling benchmark (issue 7): bake time and peak memory against triangle count.
 
-    python tests/benchmarks/bench_scale.py [--sizes 2 4 8] [--cells 6] [--error 0.05] [--out CSV]
+    python tests/benchmarks/bench_scale.py [--sizes 2 4 8] [--cells 6] [--error 0.01] [--out CSV]
 
 A generated interior: a row of rooms (4 x 3 x 2.5 m) joined by doorways in 10 cm walls,
 each with a lamp under its ceiling and three subdivided boxes standing on the floor; the
@@ -117,7 +117,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8], help="numbers of rooms")
     ap.add_argument("--cells", type=int, default=8)
-    ap.add_argument("--error", type=float, default=0.05)
+    ap.add_argument("--error", type=float, default=0.01)
     ap.add_argument("--out", type=Path)
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()

@@ -1,6 +1,6 @@
 """The scaling interior against Cycles (issue 7): in-view error, time and peak memory, ours and Cycles'.
 
-    python tests/benchmarks/bench_scale_cycles.py [--rooms 3 13 53] [--cells 16] [--errors 0.2 0.05]
+    python tests/benchmarks/bench_scale_cycles.py [--rooms 3 13 53] [--cells 16] [--errors 0.04 0.01]
         [--samples 256 1024 4096] [--reference-samples 32768] [--out JSON]
 
 The scene is bench_scale.py's row of furnished rooms (one object per grid), at each size given.
@@ -246,7 +246,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rooms", type=int, nargs="+", default=[3, 13, 53], help="sizes, in rooms")
     ap.add_argument("--cells", type=int, default=16)
-    ap.add_argument("--errors", type=float, nargs="+", default=[0.2, 0.05], help="our error thresholds")
+    ap.add_argument("--errors", type=float, nargs="+", default=[0.04, 0.01], help="our error thresholds")
     ap.add_argument("--samples", type=int, nargs="+", default=[256, 1024, 4096], help="Cycles' sweep")
     ap.add_argument("--reference-samples", type=int, default=32768)
     ap.add_argument("--out", help="write the results as JSON")

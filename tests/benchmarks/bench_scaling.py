@@ -49,7 +49,7 @@ def child(n):
         bs = box_scene(n)
         scene, pts, _, _ = bsc.to_solver(bs)
         t0 = time.perf_counter()
-        r = bake(scene, pts, Settings(use_importance=False, error_threshold=0.1, time_limit=60.0))
+        r = bake(scene, pts, Settings(use_importance=False, error_threshold=0.02, time_limit=60.0))
         out.update(seconds=time.perf_counter() - t0, triangles=len(scene.triangles), points=len(pts.positions),
                    stages=r.report["stages"], elements=r.report["totals"]["elements"],
                    links=r.report["totals"]["links"], stop=r.report["stop_reason"])

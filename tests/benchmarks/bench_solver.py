@@ -77,20 +77,23 @@ def main():
     cells = 6 if args.quick else 12  # ~3.5k triangles (larger interiors: bench_scale.py)
     room = furnished_room(cells)
     cases.append((f"furnished room ({len(room.triangles)} tris)", room, vertex_points(room),
-                  Settings(use_importance=True, error_threshold=0.02)))
+                  Settings(use_importance=True, error_threshold=0.004)))
     if not args.quick:  # the 20k-triangle row: two furnished rooms of bench_scale.py
         from bench_scale import interior
 
         big = interior(2, 26)
         cases.append((f"two furnished rooms ({len(big.triangles)} tris)", big, vertex_points(big),
-                      Settings(use_importance=True, error_threshold=0.05)))
-    rows = [run(*c) for c in cases]
+                      Settings(use_importance=True, error_threshold=0.01)))
     cols = ["scene", "triangles", "points", "seconds", "link", "refine", "gather", "elements", "links", "rays",
             "raw_mrays", "batch_mrays", "overall_mrays", "embree_share", "est_error"]
     print("| " + " | ".join(cols) + " |")
-    print("|" + "---|" * len(cols))
-    for r in rows:
-        print("| " + " | ".join(f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+    print("|" + "---|" * len(cols), flush=True)
+    rows = []
+    for case in cases:  # each row as soon as it is measured (the 20k-triangle bake takes minutes)
+        r = run(*case)
+        rows.append(r)
+        print("| " + " | ".join(f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |",
+              flush=True)
     for r in rows:
         print(f"{r['scene']}: our batches reach {r['batch_mrays'] / r['raw_mrays']:.0%} of raw two-thread embree; "
               f"embree is {r['embree_share']:.0%} of the wall time")

@@ -1,7 +1,7 @@
 """Lightmap benchmark (issue 4): a 1024^2 lightmap of the Cornell box floor, our bake vs Cycles'
 image bake at equal error. Run with the venv's python (make bench-texture):
 
-    .venv/bin/python tests/benchmarks/bench_texture.py [--size 1024] [--error 0.05] [--cycles-samples 8 32]
+    .venv/bin/python tests/benchmarks/bench_texture.py [--size 1024] [--error 0.01] [--cycles-samples 8 32]
         [--save bakes.npz | --load bakes.npz]     # keep the bakes / only measure stored ones
 
 Both bake the floor of tests/scenes/cornell.py through the UVs of tests/scenes/cornell_uv.py (those
@@ -120,7 +120,7 @@ def cycles(size, samples, seed=5):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=1024)
-    ap.add_argument("--error", type=float, default=0.05, help="our error threshold")
+    ap.add_argument("--error", type=float, default=0.01, help="our error threshold")
     ap.add_argument("--cycles-samples", type=int, nargs="+", default=[8, 32])
     ap.add_argument("--save", help="keep the bakes (images, seconds) in this .npz")
     ap.add_argument("--load", help="measure the bakes stored by --save instead of baking")

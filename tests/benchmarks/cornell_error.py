@@ -1,6 +1,6 @@
 """The solver alone on the Cornell box against the stored 16k-spp Cycles reference.
 
-    python tests/benchmarks/cornell_error.py [--error 0.02] [--importance]
+    python tests/benchmarks/cornell_error.py [--error 0.004] [--importance]
 
 Bakes every face corner (tests/solver/cornell_solver.py), averages the corners of each reference
 vertex that share its position and face orientation (the reference meshes have separate vertices
@@ -39,7 +39,7 @@ def per_reference_vertex(points, values, ref):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--error", type=float, default=0.02)
+    ap.add_argument("--error", type=float, default=0.004)
     ap.add_argument("--importance", action="store_true")
     ap.add_argument("--save", help="write the per-vertex values (ours, reference, positions) to this .npz")
     args = ap.parse_args()

@@ -54,7 +54,7 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, HERE)
 
-THRESHOLDS = [0.2, 0.05, 0.02, 0.01, 0.005]
+THRESHOLDS = [0.04, 0.01, 0.004, 0.002, 0.001]
 SAMPLES = [4, 16, 64, 256, 1024, 4096, 16384]
 QUICK_SCENES = ["squares_parallel", "squares_perpendicular", "furnace"]
 TARGETS = [0.05, 0.02, 0.01, 0.005]
@@ -423,7 +423,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import bench_scenes
 
-    thresholds = [float(x) for x in args.thresholds.split(",") if x] or ([0.2] if args.quick else THRESHOLDS)
+    thresholds = [float(x) for x in args.thresholds.split(",") if x] or ([0.04] if args.quick else THRESHOLDS)
     samples = [int(x) for x in args.samples.split(",") if x] or ([4, 16] if args.quick else SAMPLES)
     budget = args.budget or (20.0 if args.quick else 75.0)
     budgets = {} if args.quick else {"cornell": max(budget, CORNELL_BUDGET)}

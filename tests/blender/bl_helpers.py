@@ -6,7 +6,7 @@ import bpy
 import numpy as np
 
 # Quick solver settings: these tests check the plumbing, not the accuracy.
-QUICK = dict(error_threshold=0.3, use_importance=False, max_elements=400)
+QUICK = dict(error_threshold=0.06, use_importance=False, max_elements=400)
 
 
 def configure(**kw):

@@ -16,12 +16,12 @@ def handler(mod):
 def test_cli_bakes_reports_and_saves(fresh, handler, tmp_path, capsys):
     objs = cornell()
     report, out = tmp_path / "report.json", tmp_path / "out.blend"
-    code = handler(["--no-importance", "--error", "0.3", "--max-elements", "400", "--quantity", "lighting", "--report", str(report),
+    code = handler(["--no-importance", "--error", "0.06", "--max-elements", "400", "--quantity", "lighting", "--report", str(report),
                     "--output", str(out)])
     assert code == 0, capsys.readouterr().err
     assert "radiosity_bake: baked 'Radiosity' on 8 object(s)" in capsys.readouterr().out
     s = bpy.context.scene.radiosity
-    assert (s.quantity, s.use_importance, s.error_threshold) == ("LIGHTING", False, pytest.approx(0.3))
+    assert (s.quantity, s.use_importance, s.error_threshold) == ("LIGHTING", False, pytest.approx(0.06))
     assert json.loads(report.read_text())["summary"]["quantity"] == "LIGHTING"
     assert out.exists() and bpy.data.filepath == ""  # saved as a copy
     baked = colors(objs["floor"]).copy()
@@ -32,14 +32,14 @@ def test_cli_bakes_reports_and_saves(fresh, handler, tmp_path, capsys):
 def test_cli_time_limit_and_importance_with_camera(fresh, handler, capsys, tmp_path):
     cornell()
     report = tmp_path / "report.json"
-    assert handler(["--time-limit", "5", "--error", "0.3", "--max-elements", "400", "--quiet",
+    assert handler(["--time-limit", "5", "--error", "0.06", "--max-elements", "400", "--quiet",
                     "--report", str(report)]) == 0
     assert capsys.readouterr().out.count("\n") == 1  # only the closing line
     # with importance, the points no camera sees are not gathered, and the report says so
     summary = json.loads(report.read_text())["summary"]
     assert summary["use_importance"] and not summary["gather_unseen"]
     assert any("no camera sees" in str(x) for x in summary["skipped"]), summary["skipped"]
-    assert handler(["--error", "0.3", "--max-elements", "400", "--quiet", "--gather-unseen",
+    assert handler(["--error", "0.06", "--max-elements", "400", "--quiet", "--gather-unseen",
                     "--report", str(report)]) == 0
     summary = json.loads(report.read_text())["summary"]
     assert bpy.context.scene.radiosity.gather_unseen and summary["gather_unseen"]
@@ -51,10 +51,10 @@ def test_cli_threads(fresh, handler, capsys, tmp_path):
     out of range is a one-line error before any work."""
     cornell()
     report = tmp_path / "report.json"
-    assert handler(["--error", "0.3", "--max-elements", "400", "--quiet", "--threads", "1",
+    assert handler(["--error", "0.06", "--max-elements", "400", "--quiet", "--threads", "1",
                     "--report", str(report)]) == 0
     assert json.loads(report.read_text())["solver"]["settings"]["threads"] == 1
-    assert handler(["--error", "0.3", "--max-elements", "400", "--quiet", "--threads", "0",
+    assert handler(["--error", "0.06", "--max-elements", "400", "--quiet", "--threads", "0",
                     "--report", str(report)]) == 0
     assert json.loads(report.read_text())["solver"]["settings"]["threads"] == (os.cpu_count() or 2)
     capsys.readouterr()

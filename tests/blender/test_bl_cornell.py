@@ -24,7 +24,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 REFERENCE = os.path.join(ROOT, "tests", "data", "cornell_combined_16k.npz")
 TOLERANCE = 0.02
 # Solver settings for the comparison: what a user would pick for a final bake.
-ERROR_THRESHOLD = 0.05
+ERROR_THRESHOLD = 0.01
 TIME_LIMIT = 120.0
 MAX_ELEMENTS = 0  # the add-on's default (from the memory), not the plumbing tests' small budget
 

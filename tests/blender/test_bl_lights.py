@@ -44,7 +44,7 @@ def test_light_agrees_with_cycles(fresh, path):
     np.testing.assert_allclose(np.array([v.co for v in plane.data.vertices]), data["positions"], atol=1e-5)
     errors = {}
     for quantity in ("LIGHTING", "COMBINED"):
-        configure(quantity=quantity, attribute_name=quantity, use_importance=False, error_threshold=0.3)
+        configure(quantity=quantity, attribute_name=quantity, use_importance=False, error_threshold=0.06)
         assert bpy.ops.radiosity.bake() == {"FINISHED"}
         errors[quantity] = rel_rms(colors(plane, quantity)[:, :3], data[quantity.lower()])
     print(f"{k['name']}: relative RMS lighting {errors['LIGHTING']:.4f}, combined {errors['COMBINED']:.4f}")

@@ -295,7 +295,7 @@ def test_texture_bakes_gather_where_no_camera_looks(fresh):
 SLOW = pytest.mark.skipif(
     not os.environ.get("RADIOSITY_SLOW_TESTS"),
     reason="slow (seven 256^2 lightmaps: ~70k gathered points and their partners at edges plus the solve, ~3 min "
-           "on two cores); run `make test-lightmaps`. Measured 2026-12-19 01:15 UTC at error 0.05: 1.31 % "
+           "on two cores); run `make test-lightmaps`. Measured 2026-12-19 01:15 UTC at error 0.05 (0.01 in today's scale): 1.31 % "
            "noise-corrected relative RMS (raw 9.50 %, the 2 x 128-spp reference's own noise 9.41 %; floor 1.81 %, "
            "ceiling 1.78 %, tall block 1.60 %, the others 0-1.3 %; 156 s) against the 2 % bar: met. On 2026-12-18 "
            "2.59 % (whole-texel boxes), 2.07 % (Cycles' half-texel footprint), 1.91 % (first-shot pieces), 1.49 % "
@@ -323,7 +323,7 @@ def test_cornell_lightmaps_agree_with_a_cycles_image_bake(fresh):
         layer.data.foreach_set("uv", ref[f"{n}_uv"].ravel())
     select_only(*[objs[n] for n in names])
     configure(target="TEXTURE", quantity="COMBINED", texture_size=int(ref["size"]), texture_margin=0,
-              use_importance=False, error_threshold=0.05, max_elements=500_000, time_limit=0.0)
+              use_importance=False, error_threshold=0.01, max_elements=500_000, time_limit=0.0)
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     lines, sums = [], np.zeros(3)
     for n in names:

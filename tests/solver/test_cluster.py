@@ -107,7 +107,7 @@ def test_clustered_and_unclustered_bakes_agree(monkeypatch):
     in relative RMS, and the clustered bake starts from fewer links."""
     s = furnished_box()
     pts = centroid_points(s)
-    settings = Settings(use_importance=False, error_threshold=0.05)
+    settings = Settings(use_importance=False, error_threshold=0.01)
     clustered = bake(s, pts, settings)
     monkeypatch.setattr(cluster, "ADMISSIBLE", 0.0)
     plain = bake(s, pts, settings)
@@ -132,7 +132,7 @@ def test_first_links_stay_coarse_where_no_camera_looks(monkeypatch):
         b.grid((x0 + 0.8, 0.8, 1.49), (0, 0.4, 0), (0.4, 0, 0), rho=(0, 0, 0), emit=(8.0, 8.0, 8.0))
     s = b.scene(detectors=[camera((0.1, 0.1, 1.2), (1.5, 1.5, 0.3), res=(48, 48), lens=18.0)])
     pts = centroid_points(s)
-    settings = Settings(use_importance=True, error_threshold=0.05, gather_unseen=True)
+    settings = Settings(use_importance=True, error_threshold=0.01, gather_unseen=True)
     coarse = bake(s, pts, settings)
     monkeypatch.setattr(bake_module, "_relevance", lambda *a, **k: None)
     split = bake(s, pts, settings)

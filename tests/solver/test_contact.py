@@ -121,7 +121,7 @@ def test_light_at_the_foot_of_a_block_as_with_a_precut_floor():
         both = BakePoints(np.concatenate([foot.positions, floor.positions]),
                           np.concatenate([foot.normals, floor.normals]),
                           np.concatenate([foot.triangles, floor.triangles]))
-        r = bake(s, both, Settings(use_importance=False, error_threshold=0.05))
+        r = bake(s, both, Settings(use_importance=False, error_threshold=0.01))
         values.append(r.lighting[:, 0])
         if not precut:
             assert r.report["contact_cuts"]["triangles"] > 0

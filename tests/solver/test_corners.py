@@ -98,12 +98,13 @@ def _per_reference_vertex(points, values, ref):
 @pytest.mark.skipif(not os.path.exists(REFERENCE), reason="Cornell reference not made yet")
 def test_cornell_room_edges_against_cycles():
     """Vertices on the room's edges (shared by two of the room's objects) against the 16k-spp
-    Cycles reference (its noise ~0.2 %): relative RMS within 3 %. Measured at error threshold 0.2,
-    importance off: 1.3 % (the walls' other vertices 0.16 %), the same at 0.05; before the edges
+    Cycles reference (its noise ~0.2 %): relative RMS within 3 %. Measured at error threshold
+    0.04 (0.2 in the 5x larger thresholds of then), importance off: 1.3 % (the walls' other
+    vertices 0.16 %), the same at 0.01; before the edges
     were solved together, 11 % (+7 % bias). What is left is not the solution's (it does not move
     with the threshold): the worst vertex is the room's corner by the floor, 4 % bright."""
     scene, points, *_ = cornell_scene(with_camera=False)
-    res = bake(scene, points, Settings(use_importance=False, error_threshold=0.2))
+    res = bake(scene, points, Settings(use_importance=False, error_threshold=0.04))
     ref = np.load(REFERENCE)
     names = [str(n) for n in ref["object_names"]]
     ours = _per_reference_vertex(points, res.combined, ref)

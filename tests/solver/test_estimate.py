@@ -26,7 +26,7 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     absent nor more than the whole."""
     s = floor_under_lamp(False)
     pts = vertex_points(s)
-    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.05))
+    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
     est = r.report["estimate"]
     assert est["noise"] < 1e-9, est
     assert r.report["totals"]["estimated_error"] == est["estimated_error"]
@@ -34,7 +34,7 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     s = floor_under_lamp(True)
     pts = vertex_points(s)
     floor = pts.positions[:, 2] < 1e-6
-    runs = [bake(s, pts, Settings(use_importance=False, error_threshold=0.05, seed=seed)) for seed in range(8)]
+    runs = [bake(s, pts, Settings(use_importance=False, error_threshold=0.01, seed=seed)) for seed in range(8)]
     spread = [np.sqrt(((a.lighting - b.lighting)[floor] ** 2).sum() / (a.lighting[floor] ** 2).sum()) / np.sqrt(2)
               for a, b in zip(runs[0::2], runs[1::2])]
     noise = np.mean([x.report["estimate"]["noise"] for x in runs])

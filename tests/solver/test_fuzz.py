@@ -95,7 +95,7 @@ def reflected_and_emitted(r):
 def test_random_scenes(case, importance, seed):
     scene, rho_max, has_camera = case
     pts = centroid_points(scene)
-    r = bake(scene, pts, Settings(use_importance=importance and has_camera, error_threshold=0.1,
+    r = bake(scene, pts, Settings(use_importance=importance and has_camera, error_threshold=0.02,
                                   max_elements=3000, seed=seed))
     assert np.all(np.isfinite(r.combined)) and np.all(np.isfinite(r.lighting))
     assert r.combined.min() >= 0 and r.lighting.min() >= 0

@@ -27,7 +27,7 @@ def two_rooms():
 def test_elements_concentrate_in_the_seen_room():
     s = two_rooms()
     pts = centroid_points(s)
-    on = bake(s, pts, Settings(use_importance=True, error_threshold=0.02, max_elements=6000))
+    on = bake(s, pts, Settings(use_importance=True, error_threshold=0.004, max_elements=6000))
     h = on.hierarchy
     leaves = h.leaves()
     x = on.solution.frame.to_world(h.centroid[leaves])[:, 0]
@@ -56,9 +56,9 @@ def test_in_view_error_with_importance_at_equal_elements():
     def in_view_error(res, ref):
         return np.sqrt(np.mean((res.lighting[seen] - ref[seen]) ** 2)) / np.sqrt(np.mean(ref[seen] ** 2))
 
-    ref = bake(s, pts, Settings(use_importance=False, error_threshold=1e-3, max_elements=60000)).lighting
+    ref = bake(s, pts, Settings(use_importance=False, error_threshold=0.0002, max_elements=60000)).lighting
     # gather_unseen: the room's points behind the camera are compared too
-    err = {imp: np.mean([in_view_error(bake(s, pts, Settings(use_importance=imp, error_threshold=1e-4,
+    err = {imp: np.mean([in_view_error(bake(s, pts, Settings(use_importance=imp, error_threshold=2e-5,
                                                              max_elements=800, seed=seed,
                                                              gather_unseen=True)), ref)
                          for seed in range(4)]) for imp in (True, False)}
@@ -110,7 +110,7 @@ def test_the_final_gather_runs_where_a_camera_looks(projection):
     s, half = _box_under_a_camera(projection)
     pts = centroid_points(s)
     under = _under_footprint(s, half)[pts.triangles]
-    settings = dict(use_importance=True, error_threshold=0.05, max_elements=3000)
+    settings = dict(use_importance=True, error_threshold=0.01, max_elements=3000)
     focus = bake(s, pts, Settings(**settings))
     full = bake(s, pts, Settings(gather_unseen=True, **settings))
     skipped = [x["why"] for x in focus.report["skipped"] if "no camera sees" in x["why"]]

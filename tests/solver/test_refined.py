@@ -15,7 +15,7 @@ def box_bake():
     b.box((0, 0, 0), (1, 1, 1), n=2, rho=(0.6, 0.6, 0.6))
     b.grid((0.35, 0.35, 0.97), (0, 0.3, 0), (0.3, 0, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
     s = b.scene(detectors=[camera((0.5, 0.05, 0.6), (0.5, 1.0, 0.2), res=(48, 48), lens=20.0)])
-    res = bake(s, vertex_points(s), Settings(use_importance=True, error_threshold=0.05, max_elements=2500))
+    res = bake(s, vertex_points(s), Settings(use_importance=True, error_threshold=0.01, max_elements=2500))
     box = np.arange(48)  # 6 sides x 4 quads x 2 triangles, in Builder order
     return s, res, box
 

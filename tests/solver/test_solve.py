@@ -37,7 +37,7 @@ def test_adjoint_identity():
     b = Builder().box((0, 0, 0), (2, 1, 1), n=3, rho=(0.7, 0.5, 0.3))
     b.grid((0.8, 0.3, 0.99), (0.4, 0, 0), (0, 0.4, 0), n=1, rho=(0, 0, 0), emit=(5.0, 5.0, 5.0))
     s = b.scene(detectors=[camera((0.2, 0.2, 0.5), (2, 1, 0.3), res=(48, 48))])
-    r = bake(s, centroid_points(s), Settings(error_threshold=0.05))
+    r = bake(s, centroid_points(s), Settings(error_threshold=0.01))
     d = r.report["detector_response"]
     assert d["R_B"] > 0
     assert d["relative_difference"] < 1e-6
@@ -65,23 +65,24 @@ def test_blocker_hides_half_the_emitter():
 
 def test_error_falls_with_the_threshold():
     """A box (rho = 0.9) lit by a lamp under its ceiling: the baked values' error against a fine
-    bake (eps 0.003, 40k elements), averaged over three seeds, falls as epsilon falls. Measured
+    bake (eps 0.0006, 40k elements), averaged over three seeds, falls as epsilon falls. Measured
     2026-12-18 15:25 UTC (AVX2 EPYC, the reference now filling its budget: 39 998 elements
     where the old count of a round's splits stopped it at 33 046): 0.220 % at 0.1, 0.160 % at
-    0.02, 0.090 % at 0.01 (0.206, 0.145, 0.085 % before); one seed alone does not order them
-    (earlier, seed 1: 0.106, 0.073, 0.084 %). Bars: the middle bake at most 0.75 of the coarse
+    0.02, 0.090 % at 0.01 in the thresholds of then, 5x today's 0.02 / 0.004 / 0.002 (0.206,
+    0.145, 0.085 % before); one seed alone does not order them (earlier, seed 1: 0.106, 0.073,
+    0.084 %). Bars: the middle bake at most 0.75 of the coarse
     one's error, and the finest not above the middle one by more than 5 % (the noise)."""
     b = Builder().box((0, 0, 0), (1, 1, 1), n=3, rho=(0.9, 0.9, 0.9))
     b.grid((0.3, 0.3, 0.999), (0, 0.4, 0), (0.4, 0, 0), n=1, rho=(0, 0, 0), emit=(10.0, 10.0, 10.0))
     s = b.scene()
     pts = centroid_points(s)
-    ref = bake(s, pts, Settings(use_importance=False, error_threshold=0.003, max_elements=40000)).combined
+    ref = bake(s, pts, Settings(use_importance=False, error_threshold=0.0006, max_elements=40000)).combined
 
     def error(eps, seed):
         c = bake(s, pts, Settings(use_importance=False, error_threshold=eps, seed=seed)).combined
         return np.sqrt(np.mean((c - ref) ** 2)) / np.sqrt(np.mean(ref ** 2))
 
-    errs = [np.mean([error(eps, seed) for seed in range(3)]) for eps in (0.1, 0.02, 0.01)]
+    errs = [np.mean([error(eps, seed) for seed in range(3)]) for eps in (0.02, 0.004, 0.002)]
     print("mean errors", errs)
     assert errs[1] <= 0.75 * errs[0], errs
     assert errs[2] <= 1.05 * errs[1], errs
@@ -108,7 +109,7 @@ def test_evaluate_more_points_on_the_solved_scene():
     b.grid((0.4, 0.4, 0.8), (0, 0.2, 0), (0.2, 0, 0), emit=(5.0, 5.0, 5.0), rho=(0, 0, 0))
     s = b.scene()
     pts = centroid_points(s)
-    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.05))
+    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
     comb, lit = r.evaluate(pts)
     lit_ok = r.lighting[:, 0] > 1e-3 * r.lighting[:, 0].max()
     np.testing.assert_allclose(lit[lit_ok], r.lighting[lit_ok], rtol=0.03)

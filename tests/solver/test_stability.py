@@ -1,7 +1,7 @@
 """Stiff, extreme, degenerate and broken scenes (issue 6): each bakes correctly or fails clearly.
 
 Every scene is generated here. Unless a test needs accuracy the solver runs view-independent at
-error 0.05 so the whole file stays within a few seconds; each tolerance says why it is what it is.
+error 0.01 so the whole file stays within a few seconds; each tolerance says why it is what it is.
 The furnace (rho 0.5 ... 0.999, iteration counts) and clamping rho >= 1 live in test_solve.py.
 """
 import numpy as np
@@ -12,7 +12,7 @@ from solver import BakePoints, Scene, SceneError, Settings, bake, budget
 from solver.scene import AreaLight, PointLight
 from solver.formfactor import point_polygon
 
-QUICK = dict(use_importance=False, error_threshold=0.05)
+QUICK = dict(use_importance=False, error_threshold=0.01)
 UP = np.array([0, 0, 1.0])
 
 
@@ -186,7 +186,7 @@ def test_scale_invariance_millimetre_and_ten_kilometre():
     Before the frame, the rounding that scaling leaves flipped refinement choices among links
     whose errors tie by symmetry: 1.2 % per point at 1e-3 m."""
     for make, settings in ((lambda k: lit_room(scale=k).scene(), Settings(**QUICK)),
-                           (lit_room_with_lights, Settings(use_importance=True, error_threshold=0.05))):
+                           (lit_room_with_lights, Settings(use_importance=True, error_threshold=0.01))):
         out = {}
         for scale in (1.0, 1e-3, 1.001, 1e4):
             s = make(scale)
@@ -212,7 +212,7 @@ def test_thread_count_does_not_change_the_bake(monkeypatch):
     monkeypatch.setattr(solver.lights, "MIN_CHUNK", 8)
     s = lit_room_with_lights(1.0)
     pts = centroid_points(s)
-    runs = [bake(s, pts, Settings(use_importance=True, error_threshold=0.05, threads=k)) for k in (1, 2, 3)]
+    runs = [bake(s, pts, Settings(use_importance=True, error_threshold=0.01, threads=k)) for k in (1, 2, 3)]
     assert runs[0].combined.min() > 0
     for r in runs[1:]:
         assert r.report["totals"]["elements"] == runs[0].report["totals"]["elements"]
@@ -585,11 +585,11 @@ def test_t_junctions(plain_floor):
 # -- size ----------------------------------------------------------------------------------------
 
 def test_element_budget_stops_refinement_and_says_so():
-    """A room that wants thousands of elements at error 0.005 bakes within a budget of 600;
+    """A room that wants thousands of elements at error 0.001 bakes within a budget of 600;
     the report's stop reason and a warning say the budget was reached."""
     s = lit_room(n=2).scene()
     events = []
-    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=0.005, max_elements=600),
+    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=0.001, max_elements=600),
              on_event=events.append)
     assert r.report["totals"]["elements"] <= 600
     assert r.report["stop_reason"] == "element budget reached"
@@ -603,14 +603,14 @@ def test_the_element_budget_is_used_and_named_only_when_reached():
     used it, and one whose threshold is met first says that. The count before, both ends of
     every chosen link, stopped this room at 1230 of 3000 elements and still named the budget.
     Bars: at least 95 % of the budget used (a round's last splits may not fit in it). Error
-    0.02 wants more than 3000 (0.05 met its threshold at 1346 elements once the closure
+    0.004 wants more than 3000 (0.01 met its threshold at 1346 elements once the closure
     rescaled the links' unsure parts first)."""
     s = lit_room(n=4).scene()
     pts = centroid_points(s)
-    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.02, max_elements=3000))
+    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.004, max_elements=3000))
     assert full.report["stop_reason"] == "element budget reached"
     assert 0.95 * 3000 <= full.report["totals"]["elements"] <= 3000
-    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.2, max_elements=3000))
+    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.04, max_elements=3000))
     assert loose.report["stop_reason"] == "error threshold reached"
     assert loose.report["totals"]["elements"] < 3000
 
@@ -618,20 +618,20 @@ def test_the_element_budget_is_used_and_named_only_when_reached():
 def test_a_loose_threshold_stops_after_a_small_round():
     """A round that grew the work (leaves + links) by less than MIN_GROWTH counts with its
     change scaled up to one that grew by MIN_GROWTH: this room's first round grows it 1.19x and
-    changes the solution by 7 %, so at a threshold of 0.5 (scaled: 7.7 %) the bake stops there,
-    and at 0.05 it refines on (before, a round below MIN_GROWTH never counted, so every
+    changes the solution by 7 %, so at a threshold of 0.1 (scaled: 0.6 x 7.7 %) the bake stops
+    there, and at 0.01 it refines on (before, a round below MIN_GROWTH never counted, so every
     threshold took a second round here)."""
     import sys
 
     growth = sys.modules["solver.bake"].MIN_GROWTH
     s = lit_room(n=4).scene()
     pts = centroid_points(s)
-    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.5))
+    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.1))
     it = loose.report["iterations"]
     assert len(it) == 2 and loose.report["stop_reason"] == "error threshold reached"
     grew = (it[1]["leaves"] + it[1]["links"]) / (it[0]["leaves"] + it[0]["links"])
     assert 1.0 < grew < growth
-    tight = bake(s, pts, Settings(use_importance=False, error_threshold=0.05))
+    tight = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
     assert len(tight.report["iterations"]) > 2
 
 
@@ -643,7 +643,7 @@ def test_the_round_limit_is_its_own_stop_reason(monkeypatch):
 
     monkeypatch.setattr(sys.modules["solver.bake"], "MAX_ROUNDS", 2)
     s = lit_room(n=1).scene()
-    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=1e-9))
+    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=2e-10))
     assert len(r.report["iterations"]) == 3
     assert r.report["stop_reason"] == "round limit reached"
     assert r.report["iterations"][-1]["estimated_error"] > 1e-9
@@ -677,7 +677,7 @@ def test_element_budget_larger_than_the_memory_is_held_to_it(monkeypatch):
     monkeypatch.setattr(budget, "MIN_ELEMENT_BUDGET", 0)
     s = lit_room(n=4).scene()
     events = []
-    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=0.001, max_elements=10 ** 6),
+    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=0.0002, max_elements=10 ** 6),
              on_event=events.append)
     assert r.report["link_budget"]["max_elements"] == 2000
     assert r.report["stop_reason"] == "element budget reached" and r.report["totals"]["elements"] <= 2000
@@ -761,7 +761,7 @@ def test_nan_inf_negative_emission_and_reflectance_are_defaulted_with_a_warning(
 def test_no_camera_with_importance_warns_and_bakes_view_independently():
     s = lit_room().scene()
     events = []
-    r = bake(s, centroid_points(s), Settings(error_threshold=0.05), on_event=events.append)
+    r = bake(s, centroid_points(s), Settings(error_threshold=0.01), on_event=events.append)
     assert any(e.kind == "WARN" and "no camera" in e.message for e in events)
     assert r.report["importance"] is False
 
@@ -789,7 +789,7 @@ def test_invalid_camera_is_a_clear_error_before_any_work(bad):
     s.detectors = [cam]
     events = []
     with pytest.raises(SceneError, match="camera"):
-        bake(s, centroid_points(s), Settings(error_threshold=0.05), on_event=events.append)
+        bake(s, centroid_points(s), Settings(error_threshold=0.01), on_event=events.append)
     assert events == []
 
 
@@ -814,6 +814,6 @@ def test_adjoint_identity_with_a_nearly_black_surface(rho_lamp):
     b = lit_room(n=2)
     b.rho[-1] = (rho_lamp,) * 3
     s = b.scene(detectors=[camera((0.5, 0.1, 0.5), (0.5, 0.9, 0.4), res=(16, 16))])
-    r = bake(s, centroid_points(s), Settings(error_threshold=0.1))
+    r = bake(s, centroid_points(s), Settings(error_threshold=0.02))
     assert r.report["importance"]
     assert r.report["detector_response"]["relative_difference"] < 1e-6
