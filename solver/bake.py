@@ -36,6 +36,11 @@ EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off a
 FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
 MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change scaled up to it
+# a round's estimate must be under this share of the one two rounds before, or refinement stops:
+# the change has reached the noise of the sampling, which rounds (each ~2.3x the work) do not
+# shrink (a furnished room at 0.004: 0.67, 0.65, 0.67, 0.55, 0.58, 0.43 % from 4.8k to 302k
+# elements and 100 s; the Cornell box falls ~8 % a round, 0.81-0.85 over two)
+STALL_SHARE = 0.9
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 COARSE_ADMISSIBLE = 2.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept): 1.9 links a patch
@@ -552,6 +557,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         b_node_prev = None
         scale_prev = None  # (elements, 2 sides, 2) the round before's closure scalings of each leaf side
         point_change = []  # per round: the change it made at the bake points (reported)
+        estimates = []  # per round: the estimated error the stopping rule sees
         bake_in_view = None if in_view is None else in_view[2 * bake_root + bake_side]
         eps = None
         work_before = 0
@@ -594,6 +600,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 point_change.append(_change_at_points(t, b, prev, direct, rho, bake_patch, bake_in_view))
                 est = solution_part(change)
             b_node_prev = b_node[:t.n_elem]
+            estimates.append(est)
             report.iteration(elements=len(h), leaves=len(leaves), links=len(links), rays=caster.rays_cast,
                              estimated_error=est, link_error_bound=bound, response_rb=resp_rb,
                              point_change=point_change[-1] if rnd > 0 else None,
@@ -613,6 +620,14 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             # below that growth, and ten more rounds met the threshold in 70 % of the bake)
             stretch = 1.0 if cut else max((MIN_GROWTH - 1) / max(grew - 1, 1e-9), 1.0)
             if rnd > 0 and est * stretch <= settings.error_threshold:
+                break
+            # (not after a round a budget cut short: its small change is the budget's, and the
+            # next rounds still move light within it)
+            if rnd >= 3 and not cut and est > STALL_SHARE * estimates[-3]:
+                report.stop_reason = "estimate stopped falling"
+                rep.warn("refine", f"error threshold {settings.error_threshold:g} not reached: the estimate went "
+                                   f"{estimates[-3]:.3g} -> {est:.3g} over two rounds (sampling noise, which more "
+                                   "rounds do not reduce)")
                 break
             if rnd == MAX_ROUNDS:
                 report.stop_reason = "round limit reached"

@@ -649,6 +649,29 @@ def test_the_round_limit_is_its_own_stop_reason(monkeypatch):
     assert r.report["iterations"][-1]["estimated_error"] > 1e-9
 
 
+def test_refinement_stops_when_its_estimate_stops_falling():
+    """A stiff white room (rho 0.97, a 20 cm lamp 1 cm under the ceiling) asked for 1e-6: its
+    estimate rises after the first round (3.2e-3, 1.3e-2, 2.8e-2 from 542 to 2950 elements,
+    2026-12-22), as the change of a round is then sampling noise, and further rounds of ~2.3x
+    the work each would run on to the budget (a furnished room at 0.004 took 764k elements and
+    240 s without this stop). The bake stops two rounds after the estimate last fell below
+    STALL_SHARE of its value, says why, and warns that the threshold was not reached."""
+    import sys
+
+    share = sys.modules["solver.bake"].STALL_SHARE
+    b = Builder().box((0, 0, 0), (3, 3, 2.5), n=4, rho=(0.97, 0.97, 0.97))
+    b.grid((1.4, 1.4, 2.49), (0, 0.2, 0), (0.2, 0, 0), n=1, rho=(0, 0, 0), emit=(100.0, 100.0, 100.0))
+    s = b.scene(detectors=[camera((0.3, 0.3, 1.6), (2.5, 2.6, 0.9), res=(64, 64), lens=16)])
+    events = []
+    r = bake(s, centroid_points(s), Settings(error_threshold=1e-6, max_elements=30000), on_event=events.append)
+    est = [i["estimated_error"] for i in r.report["iterations"]]
+    assert r.report["stop_reason"] == "estimate stopped falling"
+    assert len(est) >= 4 and est[-1] > share * est[-3]
+    assert all(later <= share * earlier for earlier, later in zip(est[1:-3], est[3:-1]))
+    assert r.report["totals"]["elements"] < 30000
+    assert any(e.kind == "WARN" and "not reached" in e.message for e in events)
+
+
 def test_budget_below_the_input_faces_still_bakes():
     """A budget smaller than the input face count: no refinement at all, a valid bake, the report says so."""
     s = lit_room(n=4).scene()
