@@ -16,7 +16,7 @@ from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .closure import ROW_SHARE, close
-from .cluster import Clusters, build_clusters, patch_groups
+from .cluster import Clusters, build_clusters, patch_groups, trapped_group
 from .budget import element_budget, link_budget
 from .linking import PRETEST_STRATA, Relevance, initial_links, link_errors, new_elements, refine, split_plan
 from .report import RunReport
@@ -73,11 +73,17 @@ class View:
     sides: np.ndarray  # (2 roots,) bool: input-triangle sides some camera ray hits
     cameras: list  # the detectors, in the solver's frame
     gather_unseen: bool = False
+    # (2 roots,) bool: sides trapped under something (the ceiling right over a lamp 1 cm under
+    # it), gathered though no camera sees them: their leaves get their light through a slit
+    # that low importance leaves to a cluster link's few rays, and at one seed in three such a
+    # ceiling baked 0.01 for Cycles' 19.5
+    trapped: np.ndarray | None = None
 
     def looks_at(self, positions, normals, root_side, caster) -> np.ndarray:
-        """(P,) bool: points on a side a camera ray hits (root_side: 2 root + side, or -1), or
-        themselves in a camera's view."""
-        hit = np.where(root_side >= 0, self.sides[np.maximum(root_side, 0)], False)
+        """(P,) bool: points on a side a camera ray hits or a trapped side (root_side: 2 root +
+        side, or -1), or themselves in a camera's view."""
+        marked = self.sides if self.trapped is None else self.sides | self.trapped
+        hit = np.where(root_side >= 0, marked[np.maximum(root_side, 0)], False)
         return hit | seen_points(self.cameras, caster, positions, normals)
 
 
@@ -494,7 +500,10 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         direct = element_direct(np.arange(len(h)))
         escape = element_escape(np.arange(len(h)))
         rep.status("link", f"clustering and linking {h.n_roots} input faces", 0.1)
-        clusters = build_clusters(h, patch_groups(h, caster, rng))
+        groups = patch_groups(h, caster, rng)
+        clusters = build_clusters(h, groups)
+        if view is not None:
+            view.trapped = _trapped_by_emitters(h, trapped_group(groups), emit_c)
         max_links, links_trimmed = link_budget(settings.max_links)
         max_elements, elements_trimmed = element_budget(settings.max_elements)
         for what, asked, trimmed, got in (("link", settings.max_links, links_trimmed, max_links),
@@ -776,6 +785,21 @@ class _FirstShotCache:
 
     def get(self, patch):
         return self.values[self.slot[patch]]
+
+
+def _trapped_by_emitters(h: Hierarchy, trapped: np.ndarray, emit: np.ndarray, block: int = 4096) -> np.ndarray:
+    """(2 roots,) bool: the trapped root sides (patch_groups) within reach of an emitting root
+    triangle (centroids nearer than the two sizes): the ceiling over a lamp, not the floor
+    inside a box, which is dark however it is linked."""
+    out = np.zeros_like(trapped)
+    sides = np.flatnonzero(trapped)
+    emitters = np.flatnonzero(emit.max(axis=1) > 0)
+    for a in range(0, len(sides) if len(emitters) else 0, block):
+        s = sides[a:a + block]
+        d = h.centroid[s // 2][:, None] - h.centroid[emitters][None]
+        reach = h.size[s // 2][:, None] + h.size[emitters][None]
+        out[s] = (np.einsum("tec,tec->te", d, d) < reach * reach).any(axis=1)
+    return out
 
 
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct, use_imp, clusters,

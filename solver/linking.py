@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cluster import VIS_RAYS as CLUSTER_RAYS
-from .cluster import Clusters, approximate, end_geometry, end_size, sample_ends, second_order_throughput
+from .cluster import Clusters, approximate, end_size, sample_ends, second_order_throughput
 from .formfactor import point_polygon
 from .hierarchy import QUAD_BARY, Hierarchy, children_of, sample_triangles
 from .parallel import map_chunks, spans
@@ -273,21 +273,6 @@ class Relevance:
         return throughput * np.maximum(self.weight[a] * self.radiosity[b], self.weight[b] * self.radiosity[a])
 
 
-def _keep_trapped_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, loose: np.ndarray):
-    """Clear `loose` on pairs of a trapped cluster (the ceiling right over a lamp 1 cm under it)
-    and something its bounding sphere touches: the light it gets comes through a slit the
-    cluster formula's few rays can all miss. Linked loose, such a ceiling baked 0.03 for 60
-    where no camera looks, at one seed of three."""
-    trapped = np.zeros(len(ea), dtype=bool)
-    for end in (ea, eb):
-        trapped |= np.where(end < 0, cl.trapped[np.maximum(-1 - end, 0)], False)
-    k = np.flatnonzero(loose & trapped)
-    if len(k):
-        ca, ra = end_geometry(h, cl, ea[k], sa[k])[:2]
-        cb, rb = end_geometry(h, cl, eb[k], sb[k])[:2]
-        loose[k[np.linalg.norm(cb - ca, axis=1) < ra + rb]] = False
-
-
 def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, split_partial: bool, reporter=None,
                    relevance: Relevance | None = None, admissible_ratio: float | None = None, strata=None):
     """Pairs with a cluster end, in chunks (a round holds millions, and 16 shadow rays per
@@ -303,7 +288,6 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
         if relevance is not None:
             loose = ~excluded & (relevance.bound(ea[s:e], sa[s:e], eb[s:e], sb[s:e], approx[5])
                                  <= relevance.threshold)
-            _keep_trapped_split(h, cl, ea[s:e], sa[s:e], eb[s:e], sb[s:e], loose)
         ok_local = np.flatnonzero(~excluded & (admissible | loose))
         ok = s + ok_local
         split = [s + np.flatnonzero(~excluded & ~admissible & ~loose)]

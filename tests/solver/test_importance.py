@@ -104,7 +104,7 @@ def _under_footprint(s, half):
 def test_the_final_gather_runs_where_a_camera_looks(projection):
     """With importance on, points no camera sees keep their elements' values: gathering there
     changes no detector response. Gathered must be exactly the points on triangles the
-    camera's footprint overlaps (geometry, not rays), the seen points must read what a bake
+    camera's footprint overlaps (geometry, not rays), and at most the ceiling's over the lamp besides, the seen points must read what a bake
     that gathers everywhere reads (same hierarchy, other random rays: within 3 %, the gather's
     noise at a point is ~1 %), and the bake must cast fewer rays."""
     s, half = _box_under_a_camera(projection)
@@ -114,7 +114,12 @@ def test_the_final_gather_runs_where_a_camera_looks(projection):
     focus = bake(s, pts, Settings(**settings))
     full = bake(s, pts, Settings(gather_unseen=True, **settings))
     skipped = [x["why"] for x in focus.report["skipped"] if "no camera sees" in x["why"]]
-    assert len(skipped) == 1 and int(skipped[0].split()[0]) == len(pts.positions) - under.sum(), skipped
+    # points on the ceiling right over the lamp (2 cm under it) may be gathered though unseen:
+    # the sides its rays find trapped under an emitter (solver.bake._trapped_by_emitters)
+    c = s.vertices[s.triangles[pts.triangles]].mean(axis=1)
+    over_lamp = (np.abs(c[:, 2] - 1.0) < 1e-9) & (np.abs(c[:, :2] - 0.5).max(axis=1) < 0.25)
+    unseen = len(pts.positions) - under.sum()
+    assert len(skipped) == 1 and unseen - over_lamp.sum() <= int(skipped[0].split()[0]) <= unseen, skipped
     assert not any("no camera sees" in x["why"] for x in full.report["skipped"])
     rel = np.abs(focus.combined[under] / full.combined[under] - 1)
     print(f"{under.sum()} seen points: max {rel.max():.4f} off the full gather; rays "

@@ -1,12 +1,12 @@
 """Where no camera looks, a ceiling right over a lamp still gets the lamp's light.
 
 The two-rooms benchmark scene hangs a lamp 1 cm under each ceiling; the camera in room A sees
-neither ceiling over its lamp. Those points are not gathered (importance on), so they bake
-their leaves' values. The ceiling patches over a lamp are a trapped cluster, and before they
-were kept out of loose cluster links, one seed in three linked them to the lamp through the
-cluster formula, whose few rays all missed the slit: the point baked 0.01 against Cycles'
-19.5. Tolerance 15 %: the leaf value of a coarse bake (ε 0.04) against a 16k-spp reference, where
-the good seeds land within 3 %.
+neither ceiling over its lamp. Points no camera sees are not gathered (importance on): they
+bake their leaves' values. The ceiling over a lamp gets its light through a slit, and where
+importance is low a cluster link's few rays carry it: at one seed of these three (2) they all
+missed and the vertex baked 0.01 against Cycles' 19.5. Sides trapped under something are now
+gathered though unseen. Tolerance 15 %: a coarse bake (ε 0.04) against a 16k-spp reference, where
+the other seeds land within 3 %.
 """
 import sys
 from pathlib import Path
