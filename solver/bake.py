@@ -73,7 +73,7 @@ class View:
     sides: np.ndarray  # (2 roots,) bool: input-triangle sides some camera ray hits
     cameras: list  # the detectors, in the solver's frame
     gather_unseen: bool = False
-    # (2 roots,) bool: sides trapped under something (the ceiling right over a lamp 1 cm under
+    # (2 roots,) bool: sides trapped under an emitter (the ceiling right over a lamp 1 cm under
     # it), gathered though no camera sees them: their leaves get their light through a slit
     # that low importance leaves to a cluster link's few rays, and at one seed in three such a
     # ceiling baked 0.01 for Cycles' 19.5

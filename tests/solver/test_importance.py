@@ -104,9 +104,10 @@ def _under_footprint(s, half):
 def test_the_final_gather_runs_where_a_camera_looks(projection):
     """With importance on, points no camera sees keep their elements' values: gathering there
     changes no detector response. Gathered must be exactly the points on triangles the
-    camera's footprint overlaps (geometry, not rays), and at most the ceiling's over the lamp besides, the seen points must read what a bake
-    that gathers everywhere reads (same hierarchy, other random rays: within 3 %, the gather's
-    noise at a point is ~1 %), and the bake must cast fewer rays."""
+    camera's footprint overlaps (geometry, not rays), besides at most the ceiling's right over
+    the lamp; the seen points must read what a bake that gathers everywhere reads (same
+    hierarchy, other random rays: within 3 %, the gather's noise at a point is ~1 %), and the
+    bake must cast fewer rays."""
     s, half = _box_under_a_camera(projection)
     pts = centroid_points(s)
     under = _under_footprint(s, half)[pts.triangles]
