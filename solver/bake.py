@@ -787,14 +787,18 @@ class _FirstShotCache:
         return self.values[self.slot[patch]]
 
 
-def _trapped_by_emitters(h: Hierarchy, trapped: np.ndarray, emit: np.ndarray, block: int = 4096) -> np.ndarray:
+def _trapped_by_emitters(h: Hierarchy, trapped: np.ndarray, emit: np.ndarray, pairs: int = 1 << 22) -> np.ndarray:
     """(2 roots,) bool: the trapped root sides (patch_groups) within reach of an emitting root
     triangle (centroids nearer than the two sizes): the ceiling over a lamp, not the floor
-    inside a box, which is dark however it is linked."""
+    inside a box, which is dark however it is linked. At most `pairs` side-emitter pairs at once
+    (an emissive mesh can have thousands of triangles)."""
     out = np.zeros_like(trapped)
     sides = np.flatnonzero(trapped)
     emitters = np.flatnonzero(emit.max(axis=1) > 0)
-    for a in range(0, len(sides) if len(emitters) else 0, block):
+    if len(emitters) == 0:
+        return out
+    block = max(1, pairs // len(emitters))
+    for a in range(0, len(sides), block):
         s = sides[a:a + block]
         d = h.centroid[s // 2][:, None] - h.centroid[emitters][None]
         reach = h.size[s // 2][:, None] + h.size[emitters][None]
