@@ -22,6 +22,8 @@ VIS_RAYS = 4
 PRETEST_STRATA = np.array([1, 5, 10, 14])  # of the CLUSTER_RAYS strata: cast first for first links
 _PRETEST_REST = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
+GAP_COS = 0.95  # close pairs this parallel, a 4-32 gaps wide, get 64 or 256 points over a ...
+GAP_LEVELS = 4  # ... (4^GAP_LEVELS at most: a spacing of 1-4 gaps)
 MAX_DEPTH = 6  # levels below an input triangle (edges 1/64 of its own)
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
 @dataclass
@@ -126,18 +128,19 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
             f16 = kernel(nc, x16).mean(axis=1)
             dg0[nc] = np.maximum(dg0[nc], h.area[a[nc]] * np.abs(f16 - f_mean[nc]))
             f_mean[nc] = f16
+            _thin_gaps(h, a, nc, na, nb, ca, cb, kernel, f16, f_mean, dg0)
     g0 = h.area[a] * f_mean
     vis = np.ones(n)
     test = np.flatnonzero(g0 > 0)
     if len(test):
         # stratified random ends on both (fixed start points would see a partly hidden element
         # only from inside: a ceiling above a lamp 1 cm under it sees the room from its rim)
-        targets = sample_triangles(tb[test], VIS_RAYS, rng)
-        starts = xq[test][:, np.arange(VIS_RAYS) % q]
-        ok = caster.visible(starts.reshape(-1, 3), targets.reshape(-1, 3),
-                            np.repeat(na[test] * sa[test, None], VIS_RAYS, 0),
-                            np.repeat(nb[test] * sb[test, None], VIS_RAYS, 0))
-        vis[test] = ok.reshape(-1, VIS_RAYS).mean(axis=1)
+        targets = sample_triangles(tb[test], VIS_RAYS, rng).reshape(-1, 3)
+        starts = xq[test][:, np.arange(VIS_RAYS) % q].reshape(-1, 3)
+        n_start = np.repeat(na[test] * sa[test, None], VIS_RAYS, 0)
+        n_target = np.repeat(nb[test] * sb[test, None], VIS_RAYS, 0)
+        ok = caster.visible(starts, targets, n_start, n_target)
+        vis[test] = kernel_weighted(ok, starts, targets, n_start, n_target, VIS_RAYS)
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
     # constant elements misrepresent a close, strong transfer (corners): the error of the
@@ -151,6 +154,47 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
     return Links(i[keep], j[keep], si_out[keep], sj_out[keep], G[keep], dG[keep], unsure[keep])
 
 
+def _thin_gaps(h: Hierarchy, a, nc, na, nb, ca, cb, kernel, f16, f_mean, dg0):
+    """Close pairs across a thin gap (nearly parallel, a 4-32 gaps wide: a lamp 1 cm under a
+    ceiling) get 64 or 256 points over a, 1-4 gaps apart; f_mean and dg0 (indexed by pair) are
+    updated in place. The kernel steps from ~1 to ~0 across about a gap, so 16 points over an a
+    several gaps wide gave the lamp's back 0.36-1.4 of its form factors, and the white room
+    (rho 0.97) baked 2 % dark."""
+    gap = np.abs(np.einsum("nc,nc->n", ca[nc] - cb[nc], nb[nc]))
+    size = h.size[a[nc]]
+    levels = np.ceil(np.log2(size / np.maximum(gap, 1e-300)))
+    # (gaps finer than the densest rule can step across keep the 16 points: the Cornell box's
+    # lamp 0.1 mm under its ceiling doubled the linking's time for nothing)
+    thin = (np.abs(np.einsum("nc,nc->n", na[nc], nb[nc])) > GAP_COS) & (levels >= 2) & (levels <= GAP_LEVELS + 1)
+    levels = np.minimum(levels, GAP_LEVELS)
+    for lv in range(3, GAP_LEVELS + 1):
+        sel = np.flatnonzero(thin & (levels == lv))
+        if not len(sel):
+            continue
+        tri = h.tri[a[nc[sel]]]
+        for _ in range(lv - 1):
+            tri = children_of(tri).reshape(-1, 3, 3)
+        f = kernel(nc[sel], np.einsum("qk,nkc->nqc", QUAD_BARY, tri).reshape(len(sel), -1, 3)).mean(axis=1)
+        # the error of a rule 2-4x finer than the 16 points: a quarter of their difference
+        dg0[nc[sel]] = 0.25 * h.area[a[nc[sel]]] * np.abs(f - f16[sel])
+        f_mean[nc[sel]] = f
+
+
+def kernel_weighted(ok, p, q, n_p, n_q, per):
+    """(N,) visible share of each pair's `per` rays p -> q (N * per, 3 each, normals facing each
+    other), each ray weighted by the kernel cos cos / r^2 at its ends: the ratio estimate of
+    (integral of V K) / (integral of K), the G a link needs. The plain share of rays is biased
+    where visibility follows the kernel: through the slit beside a lamp 1 cm under a ceiling,
+    the rays that pass leave at grazing angles and the plain share was 1.8-2.5x too high."""
+    d = q - p
+    r2 = np.maximum(np.einsum("nc,nc->n", d, d), 1e-300)
+    k = (np.maximum(np.einsum("nc,nc->n", d, n_p), 0) * np.maximum(-np.einsum("nc,nc->n", d, n_q), 0)
+         / (r2 * r2)).reshape(-1, per)
+    seen = ok.reshape(-1, per)
+    total = k.sum(axis=1)
+    return np.where(total > 0, (k * seen).sum(axis=1) / np.maximum(total, 1e-300), seen.mean(axis=1))
+
+
 def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, strata) -> np.ndarray:
     """(N,) share of shadow rays that pass between the ends, one ray per stratum given (of
     CLUSTER_RAYS strata along each end's members)."""
@@ -159,8 +203,8 @@ def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, s
     pa, na = sample_ends(h, cl, i, si, CLUSTER_RAYS, rng, strata)
     # pair strata from opposite ends of the two orders
     pb, nb = sample_ends(h, cl, j, sj, CLUSTER_RAYS, rng, CLUSTER_RAYS - 1 - np.asarray(strata))
-    ok = caster.visible(pa.reshape(-1, 3), pb.reshape(-1, 3), na.reshape(-1, 3), nb.reshape(-1, 3))
-    return ok.reshape(len(i), -1).mean(axis=1)
+    pa, pb, na, nb = (x.reshape(-1, 3) for x in (pa, pb, na, nb))
+    return kernel_weighted(caster.visible(pa, pb, na, nb), pa, pb, na, nb, len(strata))
 
 
 def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None, approx=None,
