@@ -65,7 +65,11 @@ def balance(x: np.ndarray, apply_a, area: np.ndarray, goal: np.ndarray, limit: f
     more are left out (their x stays), and rows whose goal is 0 get x = 0.
     """
     goal = np.maximum(goal, 0.0)
-    x = np.where(goal > 0, x, 0.0)
+    # a row the round before gave nothing to (x = 0) but that now has a goal starts afresh: the
+    # steps are multiplicative, so from 0 it would stay 0. (Leaves under a lamp's back whose
+    # sure part alone once exceeded their goal kept their unsure part, the slit, at 0 in every
+    # later round, and the whole-row scaling gave its light to the ceiling: the stiff room +2 %.)
+    x = np.where(goal > 0, np.where(x > 0, x, 1.0), 0.0)
     used = 0
     while True:
         r = x * apply_a(x)

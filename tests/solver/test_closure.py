@@ -37,3 +37,17 @@ def test_balance_holds_rows_at_the_limit_and_zeroes_rows_with_no_goal():
     assert x[0] == 3.0 and x[1] == 0.0
     rest = np.arange(2, n)
     assert np.abs(x[rest] * (a @ x)[rest] / goal[rest] - 1).max() < 1e-8
+
+
+def test_a_row_zeroed_in_a_round_before_meets_its_goal_again():
+    """Rounds start from the scalings of the round before, and a leaf takes its parent's. A row
+    that once had no goal (x = 0: its sure links covered it) and now has one must meet it: the
+    steps are multiplicative, so a start at 0 stayed 0, and in the stiff white room the lamp
+    back's leaves kept the slit's light at 0 for every later round (+2.3 % there). Tolerance
+    1e-8, as in the test above."""
+    a, area, apply_a, _ = _system(seed=3)
+    goal = np.full(len(area), 0.8)
+    start = np.ones(len(area))
+    start[:5] = 0.0
+    x = balance(start, apply_a, area, goal, limit=3.0, tol=1e-8)
+    assert np.abs(x * (a @ x) / goal - 1).max() < 1e-8
