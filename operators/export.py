@@ -229,13 +229,15 @@ def mesh_texels(mesh, uv, world, tri_c, tri_v, cross, tri_area, tri_face, matrix
                                uv_name)
 
 
-def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) -> Exported:
+def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None, progress=None) -> Exported:
     """All render-visible geometry of the evaluated depsgraph; bake points for ``bake_objects``.
 
     bake_objects: original mesh objects to bake (their corners become bake points).
     texture: None for colour attributes, else {"uv_map": name or None, "uvs": {object name: (L, 2)}}:
     no bake points for those objects but their lightmap geometry (BakeTarget.texels), through
     the given UVs (e.g. a fresh RadiosityUV unwrap) or the UV map.
+    progress: called with the share of the depsgraph's instances done (0 … 1), about a hundred
+    times in all (a scene of thousands of objects takes seconds here).
     """
     warn = _Warn()
     visible = render_visible_collections(scene, view_layer)
@@ -254,7 +256,11 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) ->
                     if inst.is_instance and inst.parent is not None and inst.object.type == "MESH"
                     and inst.parent.type in GEOMETRY_TYPES and inst.parent.type != "MESH"}
 
-    for inst in depsgraph.object_instances:
+    count = sum(1 for _ in depsgraph.object_instances) if progress is not None else 0
+    every = max(1, count // 100)
+    for k, inst in enumerate(depsgraph.object_instances):
+        if progress is not None and k % every == 0:
+            progress(k / max(count, 1))
         obj = inst.object
         if obj.type not in GEOMETRY_TYPES:
             continue
@@ -346,6 +352,9 @@ def export_geometry(depsgraph, scene, view_layer, bake_objects, texture=None) ->
         finally:
             if to_clear:
                 obj.to_mesh_clear()
+
+    if progress is not None:
+        progress(1.0)
 
     def cat(parts, shape, dtype=np.float64):
         return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype=dtype)

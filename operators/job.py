@@ -186,7 +186,13 @@ def _prepare(context, props) -> BakeJob:
 
     depsgraph = context.evaluated_depsgraph_get()
     tex = {"uv_map": props.uv_map.strip() or None, "uvs": uv_created} if texture else None
-    ex = export.export_geometry(depsgraph, context.scene, context.view_layer, objs, texture=tex)
+    wm = context.window_manager  # the cursor's progress while the main thread exports
+    wm.progress_begin(0.0, 1.0)
+    try:
+        ex = export.export_geometry(depsgraph, context.scene, context.view_layer, objs, texture=tex,
+                                    progress=wm.progress_update)
+    finally:
+        wm.progress_end()
     for w in ex.warnings:
         warn(w)
     if not ex.targets:

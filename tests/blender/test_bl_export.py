@@ -312,3 +312,22 @@ def test_metaball_and_geometry_nodes_instances(fresh, mod):
     assert np.ptp(ex.vertices[corners][:, 0]) > 2.0  # spread over the cube's corners (x = 2 .. 4)
     assert [t.object_name for t in ex.targets] == []  # the cube's own mesh became instances: not bakeable
     assert any("topology" in w for w in ex.warnings)
+
+
+def test_export_reports_its_progress(fresh, mod):
+    """Export runs on the main thread before the solve: a scene of many objects reports the share
+    of instances done, rising from 0 to exactly 1 (the window manager's progress shows it)."""
+    for k in range(250):
+        ob = grid_mesh(f"tile{k}", n=1)
+        ob.location = (k % 25, k // 25, 0)
+    export = mod("operators.export")
+    ctx = bpy.context
+    ctx.view_layer.update()
+    meshes = [o for o in ctx.view_layer.objects if o.type == "MESH"]
+    seen = []
+    ex = export.export_geometry(ctx.evaluated_depsgraph_get(), ctx.scene, ctx.view_layer, meshes,
+                                progress=seen.append)
+    assert ex.objects >= 250
+    assert seen[0] == 0.0 and seen[-1] == 1.0
+    assert all(a <= b for a, b in zip(seen, seen[1:]))
+    assert 50 <= len(seen) <= 260  # about a hundred calls, not one per object
