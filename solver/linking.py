@@ -187,7 +187,7 @@ def kernel_weighted(ok, p, q, n_p, n_q, per):
     where visibility follows the kernel: through the slit beside a lamp 1 cm under a ceiling,
     the rays that pass leave at grazing angles and the plain share was 1.8-2.5x too high."""
     seen = np.ascontiguousarray(ok, dtype=bool).reshape(-1, per)
-    share = (seen.view(np.uint8) @ np.ones(per, np.uint16)) / per  # 3x faster than seen.mean(axis=1)
+    share = (seen.view(np.uint8) @ np.ones(per, np.uint16)) / per  # 2.5x faster than seen.mean(axis=1)
     part = np.flatnonzero((share > 0) & (share < 1))  # all or none seen: the weights change nothing
     if len(part):
         rays = (part[:, None] * per + np.arange(per)).ravel()
