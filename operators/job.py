@@ -213,6 +213,7 @@ def _prepare(context, props) -> BakeJob:
     # in steps at every element edge: texture bakes gather everywhere
     gather_unseen = bool(props.gather_unseen) or texture
     settings = solver.Settings(use_importance=use_importance, gather_unseen=gather_unseen,
+                               average_corners=not texture and props.domain == "POINT",
                                error_threshold=float(props.error_threshold),
                                max_elements=int(props.max_elements),
                                max_links=int(props.max_links), time_limit=float(props.time_limit),

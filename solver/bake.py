@@ -29,9 +29,9 @@ ELEMENT_LIGHT_SAMPLES = 16
 POINT_LIGHT_SAMPLES = 256
 MAX_ROUNDS = 12
 # The error threshold is a target for the error the run report estimates at the bake points
-# (estimate.py): a bake stops after the round whose change d puts SOLUTION_PER_CHANGE x d at or
-# under it. (Until 2026-12-22 it stopped at 3 d, the patch error of a geometric refinement with
-# r = 0.75; the points' final gather leaves 0.6 d, so a threshold then was 5x one now.)
+# (estimate.py): a bake stops after the round whose change d at the bake points puts
+# SOLUTION_PER_CHANGE x d at or under it. (Until 2026-12-22 it stopped at 3 d, and until
+# 2026-12-24 d was the patches' summed |change| where the points look, 2-4x the points' own.)
 EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off an edge where its face ends
 FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
@@ -188,6 +188,20 @@ def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check, threads, guess_ps
         return b, psi, stats_b, [], resp, resp
     return (b, psi, stats_b, stats_p, float((r[:, None] * b).sum(axis=0).mean()),
             float((emitted * psi).sum(axis=0).mean()))
+
+
+def _corner_shares(pos_in, inverse, n_points, value, sel, diagonal):
+    """Each bake point's weight in the mean written at its position (its corners there over all
+    corners there: the POINT domain), and the sum of the squared means (RGB) at the positions
+    of the points sel."""
+    at = np.unique(np.round(pos_in / diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
+    corners = np.bincount(at)
+    at_point = np.zeros(n_points, dtype=np.int64)
+    at_point[inverse] = at
+    share = np.bincount(inverse, minlength=n_points) / corners[at_point]
+    mean = np.stack([np.bincount(at_point, weights=share * value[:, c], minlength=len(corners))
+                     for c in range(value.shape[1])], 1)
+    return share, float((mean[np.unique(at_point[sel])] ** 2).sum())
 
 
 def _change_at_points(t, b, prev, direct, rho, patch, in_view):
@@ -598,15 +612,12 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
             if b_node_prev is None:
                 est, change = bound, None
             else:
-                prev = guess_b
-                # weighted by how much the bake points see each patch (K^T n): the final
-                # gather takes the first bounce itself, so only sources seen from them matter
+                # the change of the light the bake points receive (signed: where a split only
+                # redistributes a parent's light among its children, the receivers' kernels
+                # average it out, as the final gather will)
                 bake_patch = 2 * pos_of(bake_root, bake_bary) + bake_side
-                seen = t.apply(np.bincount(bake_patch, minlength=t.n) / t.area_leaf)[:, None]
-                if hits is not None:
-                    seen = seen * (psi > 0)
-                change = float((seen * np.abs(b - prev)).sum() / max((seen * b).sum(), 1e-300))
-                point_change.append(_change_at_points(t, b, prev, direct, rho, bake_patch, bake_in_view))
+                change = _change_at_points(t, b, guess_b, direct, rho, bake_patch, bake_in_view)
+                point_change.append(change)
                 est = solution_part(change)
             b_node_prev = b_node[:t.n_elem]
             estimates.append(est)
@@ -710,7 +721,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                            hits is not None, clusters,
                            lights, env, caster, rng, channels, rep, report, view=view,
                            estimate={"solution": solution_part(change) if change is not None else bound,
-                                     "in_view": in_view})
+                                     "in_view": in_view, "average_corners": settings.average_corners})
         report.add_stage("gather")
     finally:
         caster.close()
@@ -955,6 +966,10 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
             sel = sel[estimate["in_view"][2 * k[sel] + side_of[sel]]]
         twice = pick(sel, rng)
         again = gathered_at_edges(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
+        share = energy = None
+        if estimate.get("average_corners"):
+            share, energy = _corner_shares(pos_in, inverse, len(pos), rho_p * lit, sel, caster.diagonal)
+            share = share[twice]
         report.estimate = point_error(rho_p[twice] * lit[twice], rho_p[twice] * rgb(np.maximum(again, 0.0)) / np.pi,
-                                      estimate["solution"], len(sel))
+                                      estimate["solution"], len(sel), share, energy)
     return comb[inverse], lit[inverse]

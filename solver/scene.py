@@ -124,6 +124,9 @@ class Settings:
     # with importance, the final gather runs only at points a camera sees (elsewhere the elements'
     # values stand, as they change no detector response); True gathers every point
     gather_unseen: bool = False
+    # the bake writes the mean of the corners at one position (Blender's POINT domain, as Cycles'
+    # vertex bake), so the estimate's noise part is that of the means; False: each point is written
+    average_corners: bool = True
     # target relative error at the bake points (in view, with importance): refinement stops when the
     # last round's change puts the estimate of what the hierarchy leaves (estimate.py) at or under it
     error_threshold: float = 0.01

@@ -16,14 +16,23 @@ def floor_under_lamp(blocker: bool):
     return b.scene()
 
 
+def _vertex_means(values, positions):
+    """Mean of the corner values at each position (Blender's POINT domain)."""
+    at = np.unique(np.round(positions * 1e7).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
+    count = np.bincount(at)
+    return np.stack([np.bincount(at, weights=values[:, c]) for c in range(values.shape[1])], 1) / count[:, None]
+
+
 def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_with_them():
     """Without occlusion the gather is deterministic (exact contour form factors): the noise part
     is 0 to rounding. With a blocker, shadow rays make it random. The noise part is the final
     gather's share of the run-to-run spread (RMS difference between bakes with different seeds
     / sqrt(2)); the hierarchy's own sampling (link visibility, escape rays) adds about as much
-    again, which it does not see: measured 2026-12-13, noise part 0.16 % against a spread of
-    0.36 % (4 seed pairs: 0.34-0.38 %). Bar: between 1/4 and 1 of the spread, so it is neither
-    absent nor more than the whole."""
+    again, which it does not see: measured 2026-12-13, per corner, noise part 0.16 % against a
+    spread of 0.36 % (4 seed pairs: 0.34-0.38 %). Bar: between 1/4 and 1 of the spread, so it is
+    neither absent nor more than the whole; the same for the means at the vertices (six corners
+    of a grid's inner vertex gather with random numbers of their own), which is the noise part
+    the estimate uses, and which is below the corners' (2026-12-24: 0.07 % against 0.16 %)."""
     s = floor_under_lamp(False)
     pts = vertex_points(s)
     r = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
@@ -35,8 +44,17 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     pts = vertex_points(s)
     floor = pts.positions[:, 2] < 1e-6
     runs = [bake(s, pts, Settings(use_importance=False, error_threshold=0.01, seed=seed)) for seed in range(8)]
-    spread = [np.sqrt(((a.lighting - b.lighting)[floor] ** 2).sum() / (a.lighting[floor] ** 2).sum()) / np.sqrt(2)
-              for a, b in zip(runs[0::2], runs[1::2])]
+
+    def spread(values):
+        return np.mean([np.sqrt(((a - b) ** 2).sum() / (a ** 2).sum()) / np.sqrt(2)
+                        for a, b in zip(values[0::2], values[1::2])])
+
+    at_corners = spread([x.lighting[floor] for x in runs])
+    at_vertices = spread([_vertex_means(x.lighting[floor], pts.positions[floor]) for x in runs])
+    noise_corners = np.mean([x.report["estimate"]["noise_points"] for x in runs])
     noise = np.mean([x.report["estimate"]["noise"] for x in runs])
-    print(f"noise part {noise:.4f}, spread between seeds {np.mean(spread):.4f}")
-    assert 0.25 < noise / np.mean(spread) < 1.0, (noise, spread)
+    print(f"noise part per corner {noise_corners:.4f} (spread {at_corners:.4f}), "
+          f"per vertex {noise:.4f} (spread {at_vertices:.4f})")
+    assert 0.25 < noise_corners / at_corners < 1.0, (noise_corners, at_corners)
+    assert 0.25 < noise / at_vertices < 1.0, (noise, at_vertices)
+    assert noise < 0.8 * noise_corners, (noise, noise_corners)

@@ -603,11 +603,11 @@ def test_the_element_budget_is_used_and_named_only_when_reached():
     used it, and one whose threshold is met first says that. The count before, both ends of
     every chosen link, stopped this room at 1230 of 3000 elements and still named the budget.
     Bars: at least 95 % of the budget used (a round's last splits may not fit in it). Error
-    0.004 wants more than 3000 (0.01 met its threshold at 1346 elements once the closure
-    rescaled the links' unsure parts first)."""
+    0.002 wants more than 3000 (0.004 meets its threshold at 1314 elements since the estimate
+    measures the change at the bake points, 2026-12-24)."""
     s = lit_room(n=4).scene()
     pts = centroid_points(s)
-    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.004, max_elements=3000))
+    full = bake(s, pts, Settings(use_importance=False, error_threshold=0.002, max_elements=3000))
     assert full.report["stop_reason"] == "element budget reached"
     assert 0.95 * 3000 <= full.report["totals"]["elements"] <= 3000
     loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.04, max_elements=3000))
@@ -618,20 +618,20 @@ def test_the_element_budget_is_used_and_named_only_when_reached():
 def test_a_loose_threshold_stops_after_a_small_round():
     """A round that grew the work (leaves + links) by less than MIN_GROWTH counts with its
     change scaled up to one that grew by MIN_GROWTH: this room's first round grows it 1.19x and
-    changes the solution by 7 %, so at a threshold of 0.1 (scaled: 0.6 x 7.7 %) the bake stops
-    there, and at 0.01 it refines on (before, a round below MIN_GROWTH never counted, so every
-    threshold took a second round here)."""
+    changes the light at the bake points by 0.27 %, so at a threshold of 0.01 (scaled:
+    2 x 0.29 %) the bake stops there, and at 0.004 it refines on (before, a round below
+    MIN_GROWTH never counted, so every threshold took a second round here)."""
     import sys
 
     growth = sys.modules["solver.bake"].MIN_GROWTH
     s = lit_room(n=4).scene()
     pts = centroid_points(s)
-    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.1))
+    loose = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
     it = loose.report["iterations"]
     assert len(it) == 2 and loose.report["stop_reason"] == "error threshold reached"
     grew = (it[1]["leaves"] + it[1]["links"]) / (it[0]["leaves"] + it[0]["links"])
     assert 1.0 < grew < growth
-    tight = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
+    tight = bake(s, pts, Settings(use_importance=False, error_threshold=0.004))
     assert len(tight.report["iterations"]) > 2
 
 
