@@ -62,6 +62,20 @@ def test_cli_threads(fresh, handler, capsys, tmp_path):
     assert "--threads must be a whole number in [0, 1024]" in capsys.readouterr().err
 
 
+def test_cli_domain_sets_whether_the_estimate_averages_corners(fresh, handler, tmp_path):
+    """The POINT domain writes the mean of a vertex's corners, so the estimate's noise part is
+    that of the means (solver.Settings.average_corners); the CORNER domain writes every corner."""
+    cornell()
+    report = tmp_path / "report.json"
+    for domain, averaged in (("point", True), ("corner", False)):
+        assert handler(["--error", "0.06", "--max-elements", "400", "--quiet", "--domain", domain,
+                        "--report", str(report)]) == 0
+        rep = json.loads(report.read_text())["solver"]
+        assert rep["settings"]["average_corners"] is averaged
+        if not averaged:
+            assert rep["estimate"]["noise"] == rep["estimate"]["noise_points"]
+
+
 def test_cli_failure_is_one_line_and_nonzero(fresh, handler, capsys):
     lamp_over_floor()
     before = snapshot()

@@ -32,7 +32,8 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     spread of 0.36 % (4 seed pairs: 0.34-0.38 %). Bar: between 1/4 and 1 of the spread, so it is
     neither absent nor more than the whole; the same for the means at the vertices (six corners
     of a grid's inner vertex gather with random numbers of their own), which is the noise part
-    the estimate uses, and which is below the corners' (2026-12-24: 0.07 % against 0.16 %)."""
+    the estimate uses, and which is below the corners' (2026-12-24: 0.05 % against 0.17 %; the
+    spreads 0.15 % and 0.37 %)."""
     s = floor_under_lamp(False)
     pts = vertex_points(s)
     r = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
