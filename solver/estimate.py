@@ -32,9 +32,9 @@ NOISE_POINTS = 128  # points gathered twice for the noise part
 # measured error left after the last round per unit of its change at the points. Fitted on 44
 # bakes that stopped by the old rule (Cornell box, courtyard, two rooms, white room; thresholds
 # 0.04 ... 0.004; importance on and off; seeds 0 and 1): 1.5, 2 and 3 put 30, 35 and 26 of them
-# within 2x of the measured error. Bakes stopping by this rule: 31 of 44 (18 of 22 with
-# importance). tests/benchmarks/estimate_check.py runs the check (docs/benchmarks.md, "The
-# estimate at the bake points", 2026-12-24)
+# within 2x of the measured error. Bakes stopping by this rule (tests/benchmarks/estimate_check.py,
+# 48 bakes): 20 of 24 with importance, 14 of 24 without (docs/benchmarks.md, "The estimate at the
+# bake points", 2026-12-24). Not seen: the error's floor at tight thresholds (Cornell box 0.7 %)
 SOLUTION_PER_CHANGE = 2.0
 
 
