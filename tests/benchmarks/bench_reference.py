@@ -35,7 +35,9 @@ CORNELL_REF = os.path.join(ROOT, "tests", "data", "cornell_combined_16k.npz")
 # rel-L2, so one carries about 0.29 / sqrt(2) = 0.2 %.
 CORNELL_NOISE = 0.0029 / np.sqrt(2)
 SEEDS = (11, 12)
-DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 16384, "white_room": 16384}
+# two rooms and white room at 64k (2026-12-24): at 16k their in-view noise (0.82 / 1.04 %) was
+# above the errors being measured (0.3-0.9 %); 4x the samples halves it
+DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 65536, "white_room": 65536}
 
 
 class Reference:
