@@ -190,18 +190,16 @@ def _dual_solve(t, rho, emitted, r, guess_b, tolerance, check, threads, guess_ps
             float((emitted * psi).sum(axis=0).mean()))
 
 
-def _corner_shares(pos_in, inverse, n_points, value, sel, diagonal):
-    """Each bake point's weight in the mean written at its position (its corners there over all
-    corners there: the POINT domain), and the sum of the squared means (RGB) at the positions
-    of the points sel."""
-    at = np.unique(np.round(pos_in / diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
-    corners = np.bincount(at)
-    at_point = np.zeros(n_points, dtype=np.int64)
-    at_point[inverse] = at
-    share = np.bincount(inverse, minlength=n_points) / corners[at_point]
-    mean = np.stack([np.bincount(at_point, weights=share * value[:, c], minlength=len(corners))
+def _corner_shares(at, inverse, value, sel):
+    """Each bake point's weight in the mean written at its position at (its corners there over
+    all corners there: the POINT domain; inverse maps corners to points), and the sum of the
+    squared means (RGB) at the positions of the points sel."""
+    multiplicity = np.bincount(inverse, minlength=len(at))
+    corners = np.bincount(at, weights=multiplicity)
+    share = multiplicity / corners[at]
+    mean = np.stack([np.bincount(at, weights=share * value[:, c], minlength=len(corners))
                      for c in range(value.shape[1])], 1)
-    return share, float((mean[np.unique(at_point[sel])] ** 2).sum())
+    return share, float((mean[np.unique(at[sel])] ** 2).sum())
 
 
 def _change_at_points(t, b, prev, direct, rho, patch, in_view):
@@ -864,11 +862,11 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     if view is not None and not view.gather_unseen:
         unseen = ~view.looks_at(pos, nrm, np.where(on, 2 * k + side_of, -1), caster)
     gather = ~psi_zero & ~unseen
+    # the position of each point: a vertex's corners there are averaged into its colour (POINT domain)
+    at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
     if use_imp:
-        # corners of one vertex are averaged into its colour (POINT domain): if the camera
-        # needs any of them, gather them all
-        at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1]
-        gather = (np.bincount(at.reshape(-1), weights=gather, minlength=len(pos)) > 0)[at.reshape(-1)]
+        # if the camera needs any corner of a vertex, gather them all
+        gather = (np.bincount(at, weights=gather, minlength=len(pos)) > 0)[at]
     n_zero, n_unseen = int((~gather & psi_zero).sum()), int((~gather & ~psi_zero).sum())
     if n_zero:
         report.skip("gather", f"{n_zero} bake points have zero importance: element values used, no gather")
@@ -968,7 +966,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         again = gathered_at_edges(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
         share = energy = None
         if estimate.get("average_corners"):
-            share, energy = _corner_shares(pos_in, inverse, len(pos), rho_p * lit, sel, caster.diagonal)
+            share, energy = _corner_shares(at, inverse, rho_p * lit, sel)
             share = share[twice]
         report.estimate = point_error(rho_p[twice] * lit[twice], rho_p[twice] * rgb(np.maximum(again, 0.0)) / np.pi,
                                       estimate["solution"], len(sel), share, energy)
