@@ -36,7 +36,9 @@ EDGE_CLEARANCE = 5e-6  # of the diagonal: how far the gather keeps a point off a
 FACE_COS = 0.9999  # triangles sharing an edge with normals this close are one face
 REFINE_SHARE = 0.05  # each round refines at least this share of the links (the worst)
 MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change scaled up to it
-# a round's estimate must be under this share of the one two rounds before, or refinement stops:
+# a round's estimate must be under this share of the larger of the two before, or refinement stops
+# (not of the one two before alone: a lit room's floor went 0.011, 0.030, 0.011 and stopped there,
+# a round before it met 0.004):
 # the change has reached the noise of the sampling, which rounds (each ~2.3x the work) do not
 # shrink (a furnished room at 0.004: 0.67, 0.65, 0.67, 0.55, 0.58, 0.43 % from 4.8k to 302k
 # elements and 100 s; the Cornell box falls ~8 % a round, 0.81-0.85 over two)
@@ -641,11 +643,11 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 break
             # (not after a round a budget cut short: its small change is the budget's, and the
             # next rounds still move light within it)
-            if rnd >= 3 and not cut and est > STALL_SHARE * estimates[-3]:
+            if rnd >= 3 and not cut and est > STALL_SHARE * max(estimates[-3], estimates[-2]):
                 report.stop_reason = "estimate stopped falling"
                 rep.warn("refine", f"error threshold {settings.error_threshold:g} not reached: the estimate went "
-                                   f"{estimates[-3]:.3g} -> {est:.3g} over two rounds (sampling noise, which more "
-                                   "rounds do not reduce)")
+                                   f"{estimates[-3]:.3g}, {estimates[-2]:.3g} -> {est:.3g} over two rounds (sampling "
+                                   "noise, which more rounds do not reduce)")
                 break
             if rnd == MAX_ROUNDS:
                 report.stop_reason = "round limit reached"

@@ -22,6 +22,8 @@ from .parallel import map_chunks
 NEAR = 0.5  # open an element whose size exceeds this fraction of its distance
 MAX_VIRTUAL_DEPTH = 4  # extra splits of a partly visible leaf (4**4 sub-triangles)
 RAYS = 4
+BRIGHT = 0.05  # sources above this share of a point's unoccluded total whose rays all agree ...
+BRIGHT_RAYS = 12  # ... get this many more before they count as wholly seen or hidden
 SMALL = 2e-3  # sources below this share of a point's unoccluded total get one shadow ray
 POINT_BLOCK = 256  # points per block: larger blocks spend less time in Python (and its lock), more memory
 PARTS = 4  # parts of the points, run on the bake's threads
@@ -244,6 +246,19 @@ def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rn
                                 np.repeat(side_n, m, 0)).reshape(-1, m)
             vis[ti] = ok[:, :rays].mean(axis=1)
             mixed[ti] = ok.any(axis=1) & ~ok.all(axis=1)
+        # a bright source whose few rays all agree is checked again with more: a lamp a block
+        # hides a third of from a point on the floor beside it passed all 7 rays at 1 seed in 20,
+        # and the point came out 35 % bright
+        again = np.flatnonzero(test & ~small & ~mixed & (contrib > BRIGHT * total[p_id - a]))
+        if len(again):
+            side_n = h.normal[e_id[again]] * (1.0 - 2.0 * side[again])[:, None]
+            targets = sample_triangles(tri[again], BRIGHT_RAYS, rng)
+            ok = caster.visible(np.repeat(p[again], BRIGHT_RAYS, 0), targets.reshape(-1, 3),
+                                np.repeat(n[again], BRIGHT_RAYS, 0), np.repeat(side_n, BRIGHT_RAYS, 0))
+            ok = ok.reshape(-1, BRIGHT_RAYS)
+            seen = vis[again] > 0  # all of the first rays passed (else all failed)
+            mixed[again] = np.where(seen, ~ok.all(axis=1), ok.any(axis=1))
+            vis[again] = (vis[again] * RAYS + ok.sum(axis=1)) / (RAYS + BRIGHT_RAYS)
         partial = test & ~small & mixed
         open_virtual = partial & ~real_kids & (depth < MAX_VIRTUAL_DEPTH)
         open_virtual |= test & near & ~real_kids & (depth < 1)

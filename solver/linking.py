@@ -19,6 +19,8 @@ from .parallel import map_chunks, spans
 
 PAIR_CHUNK = 1 << 13  # pairs per chunk of work (chunks run on the bake's threads)
 VIS_RAYS = 4
+BIG_FORM_FACTOR = 0.02  # element pairs whose form factor exceeds this ...
+MORE_RAYS = 12  # ... get this many more shadow rays
 PRETEST_STRATA = np.array([1, 5, 10, 14])  # of the CLUSTER_RAYS strata: cast first for first links
 _PRETEST_REST = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
@@ -141,6 +143,26 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
         n_target = np.repeat(nb[test] * sb[test, None], VIS_RAYS, 0)
         ok = caster.visible(starts, targets, n_start, n_target)
         vis[test] = kernel_weighted(ok, starts, targets, n_start, n_target, VIS_RAYS)
+        # pairs with a large form factor get more rays, from the same start points: a visibility
+        # error there moves much light (in a room of two-triangle walls, 4 rays found or missed
+        # the lamp's shadow on the ceiling by seed, and the floor's level moved with it by 2.8 %;
+        # rays from random starts instead shifted the kernel-weighted share by +1-3 % near a lamp)
+        big = np.flatnonzero(f_mean[test] > BIG_FORM_FACTOR)
+        if len(big):
+            big_ids = test[big]
+            p_more = xq[big_ids][:, np.arange(VIS_RAYS, VIS_RAYS + MORE_RAYS) % q]
+            q_more = sample_triangles(tb[big_ids], MORE_RAYS, rng)
+            np_more = np.repeat(na[big_ids] * sa[big_ids, None], MORE_RAYS, 0)
+            nq_more = np.repeat(nb[big_ids] * sb[big_ids, None], MORE_RAYS, 0)
+            ok_more = caster.visible(p_more.reshape(-1, 3), q_more.reshape(-1, 3), np_more, nq_more)
+
+            def both(first, more):
+                """The big pairs' first rays and their more, per pair, as one (pairs x all, ...) array."""
+                return np.concatenate([first.reshape(len(test), VIS_RAYS, -1)[big],
+                                       more.reshape(len(big), MORE_RAYS, -1)], 1).reshape(len(big) * (VIS_RAYS + MORE_RAYS), -1)
+
+            vis[big_ids] = kernel_weighted(both(np.asarray(ok), ok_more).ravel(), both(starts, p_more), both(targets, q_more),
+                                       both(n_start, np_more), both(n_target, nq_more), VIS_RAYS + MORE_RAYS)
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
     # constant elements misrepresent a close, strong transfer (corners): the error of the

@@ -12,7 +12,9 @@ from solver import BakePoints, Scene, SceneError, Settings, bake, budget
 from solver.scene import AreaLight, PointLight
 from solver.formfactor import point_polygon
 
-QUICK = dict(use_importance=False, error_threshold=0.01)
+# ε 0.004: on the lit room's one-quad floor, bakes at 0.01 stop after 4 or 5 rounds by seed and
+# a corner point moves 4 % between the two; at 0.004 two seeds differ by 1.2 % at worst (8 seeds)
+QUICK = dict(use_importance=False, error_threshold=0.004)
 UP = np.array([0, 0, 1.0])
 
 
@@ -348,6 +350,18 @@ def test_emitter_a_tenth_of_a_millimetre_below_the_ceiling():
     assert np.abs(rel).max() < 0.03
 
 
+def test_coarse_room_level_does_not_depend_on_the_seed():
+    """The lit room with two-triangle walls: a lamp 20 cm under the ceiling shades part of each
+    big ceiling triangle from the floor's. 4 shadow rays a link found or missed that by seed, and
+    the floor's mean moved with it (8 seeds: 2.8 % from the lowest to the highest); pairs with a
+    large form factor now get 16 (0.56 %). Bar 1.5 %."""
+    s, ft = room_floor_scene(FLOOR)
+    means = np.array([probe(s, GRID_XY, ft, seed=seed)[0].mean() for seed in range(8)])
+    spread = (means.max() - means.min()) / means.mean()
+    print(f"floor means over 8 seeds: {np.round(means, 4)}, spread {spread:.4f}")
+    assert spread < 0.015
+
+
 def test_coplanar_overlapping_faces():
     """A second quad lying in the floor plane over half of the floor (same material): the floor's
     values, and the overlapping quad's at the same points, equal the plain floor's within 3 %
@@ -547,9 +561,12 @@ def test_zero_area_faces(plain_floor):
     s, ft = room_floor_scene(FLOOR + [[(0.2, 0.2, 0), (0.4, 0.4, 0), (0.6, 0.6, 0)],
                                       [(0.5, 0.5, 0), (0.5, 0.5, 0), (0.5, 0.5, 0)]])
     events = []
-    r = bake(s, floor_points(GRID_XY, tri=int(ft[0])), Settings(**QUICK), on_event=events.append)
+    # the probe's points, each on the floor triangle under it (all on the first, the points over
+    # the second moved the estimate at the points, and the bake stopped a round early)
+    got, r = probe(s, GRID_XY, ft[:2])
+    bake(s, floor_points(GRID_XY[:1], tri=int(ft[0])), Settings(**QUICK), on_event=events.append)
     assert any(e.kind == "WARN" and "2 zero-area" in e.message for e in events)
-    rel = np.abs(r.lighting[:, 0] / plain_floor["grid"] - 1)
+    rel = np.abs(got / plain_floor["grid"] - 1)
     print(f"floor beside zero-area faces: max {rel.max():.4f}")
     assert rel.max() < 0.03
     zero = ft[-2:]
@@ -654,8 +671,9 @@ def test_refinement_stops_when_its_estimate_stops_falling():
     estimate rises after the first round (3.2e-3, 1.3e-2, 2.8e-2 from 542 to 2950 elements,
     2026-12-22), as the change of a round is then sampling noise, and further rounds of ~2.3x
     the work each would run on to the budget (a furnished room at 0.004 took 764k elements and
-    240 s without this stop). The bake stops two rounds after the estimate last fell below
-    STALL_SHARE of its value, says why, and warns that the threshold was not reached."""
+    240 s without this stop). The bake stops at the first round (from the fourth) whose estimate is
+    not below STALL_SHARE of the larger of the two before, says why, and warns that the threshold
+    was not reached."""
     import sys
 
     share = sys.modules["solver.bake"].STALL_SHARE
@@ -666,8 +684,8 @@ def test_refinement_stops_when_its_estimate_stops_falling():
     r = bake(s, centroid_points(s), Settings(error_threshold=1e-6, max_elements=30000), on_event=events.append)
     est = [i["estimated_error"] for i in r.report["iterations"]]
     assert r.report["stop_reason"] == "estimate stopped falling"
-    assert len(est) >= 4 and est[-1] > share * est[-3]
-    assert all(later <= share * earlier for earlier, later in zip(est[1:-3], est[3:-1]))
+    assert len(est) >= 4 and est[-1] > share * max(est[-3], est[-2])
+    assert all(est[k] <= share * max(est[k - 2], est[k - 1]) for k in range(3, len(est) - 1))
     assert r.report["totals"]["elements"] < 30000
     assert any(e.kind == "WARN" and "not reached" in e.message for e in events)
 
