@@ -36,8 +36,6 @@ FLAT_CONE = 1e-6  # radians: members this parallel count as one facing
 _MIN_COS = 0.05  # relative cosine errors are measured against at least this
 ENCLOSURE_RAYS = 8  # per patch, to find which patches see each other
 SLIT = 0.25  # back-side hits nearer than this share of a patch's size trap it
-UNDECIDED = 0.3  # patches whose share of such hits is this close to a half ...
-SURE_RAYS = 120  # ... cast this many more rays
 GROUPS = 16  # visibility components kept apart in the cluster tree (the rest share two groups)
 
 
@@ -116,32 +114,8 @@ def patch_groups(h: Hierarchy, caster, rng, rays: int = ENCLOSURE_RAYS) -> np.nd
     # a patch whose rays mostly end close by on back sides is trapped under something (the
     # ceiling right over a lamp 1 cm under it): a group apart from the rest of its space
     near = dist < SLIT * np.repeat(h.size[tri], rays)
-    share = (back & near).reshape(-1, rays).mean(axis=1)
-    # a patch near the rim of what traps it (a ceiling piece beside a lamp 0.1 mm under it) can
-    # go either way on 8 rays, and each way gives a different cluster tree: on the Cornell box
-    # such flips moved a bake's in-view level by 0.4 % from seed to seed. Undecided patches
-    # cast more rays, so the flips are rarer
-    undecided = np.flatnonzero(np.abs(share - 0.5) < UNDECIDED)
-    if len(undecided):
-        share[undecided] = _trapped_share(h, caster, rng, patch[undecided], nrm[undecided], SURE_RAYS, rays, share[undecided])
-    trapped = share >= 0.5
+    trapped = (back & near).reshape(-1, rays).mean(axis=1) >= 0.5
     return np.where(rank[comp] < GROUPS, 2 * rank[comp] + trapped, 2 * GROUPS + enclosed)
-
-
-def _trapped_share(h: Hierarchy, caster, rng, patch, nrm, more: int, rays: int, share):
-    """The share of rays from patches that end close by on back sides, with `more` rays cast
-    on top of the `rays` that gave `share`."""
-    from .lights import cosine_directions
-
-    tri = patch // 2
-    uv = (np.stack([np.arange(more), np.zeros(more)], 1)[None] + rng.random((len(patch), more, 2))) \
-        * np.array([1.0 / more, 1.0])
-    dirs = cosine_directions(uv, nrm).reshape(-1, 3)
-    start = sample_triangles(h.tri[tri], more, rng).reshape(-1, 3)
-    hit, dist, _, _ = caster.first_hit(start + np.repeat(nrm, more, 0) * caster.offset, dirs)
-    back = (hit >= 0) & (np.einsum("nc,nc->n", dirs, h.normal[np.maximum(hit, 0)]) > 0)
-    near = dist < SLIT * np.repeat(h.size[tri], more)
-    return (rays * share + (back & near).reshape(-1, more).sum(axis=1)) / (rays + more)
 
 
 def trapped_group(groups: np.ndarray) -> np.ndarray:

@@ -201,37 +201,6 @@ def test_the_slit_over_a_lamp_under_a_ceiling_is_kept_apart():
     caster.close()
 
 
-def test_pieces_beside_a_lamp_are_trapped_or_not_on_every_seed(monkeypatch):
-    """The Cornell box's ceiling, cut along the outline of its lamp 0.1 mm below: pieces by the
-    rim send a part of their rays into the slit, and on 8 rays ten of them came out trapped at 3-6 %
-    of seeds. Each flip gives another cluster tree, and a bake's in-view level moved by 0.4 % from
-    seed to seed. Undecided patches now cast more rays: over 16 seeds the room's trapped patches
-    are the same."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import bench_scenes
-
-    seen = {}
-
-    def keep(h, caster, rng, *args, **kw):
-        seen["h"] = h
-        return patch_groups(h, caster, rng, *args, **kw)
-
-    monkeypatch.setattr(bake_module, "patch_groups", keep)
-    scene, points, _, _ = bench_scenes.to_solver(bench_scenes.cornell())
-    bake(scene, points, Settings(error_threshold=0.5, max_elements=3000))
-    h = seen["h"]
-    tri = h.tri[:h.n_roots]
-    caster = RayCaster(tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3), 2)
-    runs = [patch_groups(h, caster, np.random.default_rng(seed)) for seed in range(16)]
-    caster.close()
-    room_trapped = [set(np.flatnonzero(g == 1)) for g in runs]  # group 1: the largest space's trapped patches
-    assert room_trapped[0], "the test needs trapped patches over the lamp"
-    assert all(t == room_trapped[0] for t in room_trapped), [len(t ^ room_trapped[0]) for t in room_trapped]
-
-
 def test_cluster_throughput_is_second_order_accurate():
     """A small lamp over a floor: the summed throughput of the lamp's element to the floor
     clusters near the admissibility limit ((R_a + R_b) / r in [0.3, 0.5]) against the exact one
