@@ -18,7 +18,7 @@ from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .closure import ROW_SHARE, close
 from .cluster import Clusters, build_clusters, patch_groups, trapped_group
 from .budget import element_budget, link_budget
-from .linking import PRETEST_STRATA, Relevance, initial_links, link_errors, new_elements, refine, split_plan
+from .linking import Relevance, initial_links, link_errors, new_elements, refine, split_plan
 from .report import RunReport
 from .scene import BakePoints, Scene, SceneError, Settings, check_input
 from .solve import ROUND_TOLERANCE, TOLERANCE, Transport, solve_dual
@@ -158,15 +158,16 @@ class Solution:
 
 def _relevance(h, clusters, caster, rng, rep, system, error_threshold, max_links) -> Relevance:
     """Where the first links may stay coarse: a dual solve on links that leave partly visible
-    pairs unsplit, 4 shadow rays each (cheap, and leaky, which spreads importance rather than
-    hiding it), gives every root patch its reflectance x importance density and radiosity;
+    pairs unsplit, 16 shadow rays each (with 4, which had spread importance, the Cornell box's
+    bakes over 12 seeds at threshold 0.01 came out 0.822 % in view against 0.742 %, and the
+    curve of error against time lay 0.04-0.10 % higher), gives every root patch its
+    reflectance x importance density and radiosity;
     each pair may then hold RELEVANT_SHARE of the error threshold's share of the response per
     root patch (per patch, the threshold does not depend on how coarse the coarse links are;
     0.003 of the 5x larger thresholds before 2026-12-22 baked 192k triangles with the in-view
     bias of the finer coarse links' 0.1 per link)."""
     coarse, _ = initial_links(h, clusters, caster, rng, rep, lambda f: rep.progress("link", 0.1 + 0.1 * f),
-                              max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE,
-                              strata=PRETEST_STRATA)
+                              max_links, split_partial=False, admissible_ratio=COARSE_ADMISSIBLE)
     t, rho, emitted, r = system(coarse, row_share=COARSE_ROW_SHARE)
     b, psi, _, _, response, _ = _dual_solve(t, rho, emitted, r, None, COARSE_TOLERANCE, rep.check, caster.threads)
     # nothing is split yet: the leaves are the root patches
