@@ -247,8 +247,8 @@ def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rn
             vis[ti] = ok[:, :rays].mean(axis=1)
             mixed[ti] = ok.any(axis=1) & ~ok.all(axis=1)
         # a bright source whose few rays all agree is checked again with more: a lamp a block
-        # hides a third of from a point on the floor beside it passed all 7 rays at 1 seed in 20,
-        # and the point came out 35 % bright
+        # partly hides from a point on the floor beside it passed all 7 rays at about 1 seed in
+        # 15, and the point came out 35 % bright
         again = np.flatnonzero(test & ~small & ~mixed & (contrib > BRIGHT * total[p_id - a]))
         if len(again):
             side_n = h.normal[e_id[again]] * (1.0 - 2.0 * side[again])[:, None]
