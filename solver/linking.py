@@ -149,20 +149,17 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
         # rays from random starts instead shifted the kernel-weighted share by +1-3 % near a lamp)
         big = np.flatnonzero(f_mean[test] > BIG_FORM_FACTOR)
         if len(big):
-            big_ids = test[big]
-            p_more = xq[big_ids][:, np.arange(VIS_RAYS, VIS_RAYS + MORE_RAYS) % q]
-            q_more = sample_triangles(tb[big_ids], MORE_RAYS, rng)
-            np_more = np.repeat(na[big_ids] * sa[big_ids, None], MORE_RAYS, 0)
-            nq_more = np.repeat(nb[big_ids] * sb[big_ids, None], MORE_RAYS, 0)
-            ok_more = caster.visible(p_more.reshape(-1, 3), q_more.reshape(-1, 3), np_more, nq_more)
-
-            def both(first, more):
-                """The big pairs' first rays and their more, per pair, as one (pairs x all, ...) array."""
-                return np.concatenate([first.reshape(len(test), VIS_RAYS, -1)[big],
-                                       more.reshape(len(big), MORE_RAYS, -1)], 1).reshape(len(big) * (VIS_RAYS + MORE_RAYS), -1)
-
-            vis[big_ids] = kernel_weighted(both(np.asarray(ok), ok_more).ravel(), both(starts, p_more), both(targets, q_more),
-                                       both(n_start, np_more), both(n_target, nq_more), VIS_RAYS + MORE_RAYS)
+            big_ids, m = test[big], VIS_RAYS + MORE_RAYS
+            p_all = xq[big_ids][:, np.arange(m) % q].reshape(-1, 3)
+            q_all = np.concatenate([targets.reshape(len(test), VIS_RAYS, 3)[big],
+                                    sample_triangles(tb[big_ids], MORE_RAYS, rng)], 1).reshape(-1, 3)
+            np_all = np.repeat(na[big_ids] * sa[big_ids, None], m, 0)
+            nq_all = np.repeat(nb[big_ids] * sb[big_ids, None], m, 0)
+            extra = (np.arange(len(p_all)) % m) >= VIS_RAYS
+            ok_all = np.empty(len(p_all), dtype=bool)
+            ok_all[~extra] = np.asarray(ok).reshape(len(test), VIS_RAYS)[big].ravel()
+            ok_all[extra] = caster.visible(p_all[extra], q_all[extra], np_all[extra], nq_all[extra])
+            vis[big_ids] = kernel_weighted(ok_all, p_all, q_all, np_all, nq_all, m)
     partial = (vis > 0) & (vis < 1)
     G = g0 * vis
     # constant elements misrepresent a close, strong transfer (corners): the error of the

@@ -77,7 +77,7 @@ def room_floor_scene(floor_polys, rho=0.6, lamp=5.0):
     return s, np.flatnonzero(s.triangle_face >= first)
 
 
-def probe(scene, xy, floor_tris, settings=QUICK, seed=0):
+def probe(scene, xy, floor_tris, settings=QUICK, seed=0, on_event=None):
     """Lighting at floor points above (x, y), each on the floor triangle under it, with its normal."""
     t = scene.vertices[scene.triangles[floor_tris]]
     n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
@@ -88,7 +88,7 @@ def probe(scene, xy, floor_tris, settings=QUICK, seed=0):
         bary = _bary(t, q)
         k_t = np.flatnonzero((bary >= -1e-9).all(axis=1))[0]
         pos[k], nrm[k], tri[k] = bary[k_t] @ t[k_t], n[k_t], floor_tris[k_t]
-    r = bake(scene, BakePoints(pos, nrm, tri), Settings(**{**settings, "seed": seed}))
+    r = bake(scene, BakePoints(pos, nrm, tri), Settings(**{**settings, "seed": seed}), on_event=on_event)
     return r.lighting[:, 0], r
 
 
@@ -563,8 +563,7 @@ def test_zero_area_faces(plain_floor):
     events = []
     # the probe's points, each on the floor triangle under it (all on the first, the points over
     # the second moved the estimate at the points, and the bake stopped a round early)
-    got, r = probe(s, GRID_XY, ft[:2])
-    bake(s, floor_points(GRID_XY[:1], tri=int(ft[0])), Settings(**QUICK), on_event=events.append)
+    got, r = probe(s, GRID_XY, ft[:2], on_event=events.append)
     assert any(e.kind == "WARN" and "2 zero-area" in e.message for e in events)
     rel = np.abs(got / plain_floor["grid"] - 1)
     print(f"floor beside zero-area faces: max {rel.max():.4f}")
