@@ -8,8 +8,10 @@ A reference is two independent Cycles bakes of ``samples / 2`` spp each, seeds 1
 bakes use seed 1, so the reference does not share their samples), stored per vertex as ``a`` and
 ``b`` (float32); the reference value is their mean and ``(a - b) / 2`` estimates its noise, so the
 report can state how far down an error can be measured.  Files: ``tests/data/benchmarks/<scene>.npz``
-(committed, a few tens of KB) or ``tests/.cache/benchmarks/<scene>.npz``.  The Cornell box uses the
-committed 16k-spp reference ``tests/data/cornell_combined_16k.npz`` (seed 7).
+(committed, a few tens of KB) or ``tests/.cache/benchmarks/<scene>.npz``.  The Cornell box has its
+pair too (2026-12-24): its old single 16k bake (``tests/data/cornell_combined_16k.npz``, seed 7, still
+the solver tests' reference) carried one noise figure, 0.2 % rel-L2 over all vertices, which the
+ceiling over the lamp dominates; in view its noise is larger, and the benchmark took it for error.
 """
 from __future__ import annotations
 
@@ -30,14 +32,10 @@ import bench_scenes  # noqa: E402
 
 DATA_DIR = os.path.join(ROOT, "tests", "data", "benchmarks")
 CACHE_DIR = os.path.join(ROOT, "tests", ".cache", "benchmarks")
-CORNELL_REF = os.path.join(ROOT, "tests", "data", "cornell_combined_16k.npz")
-# Measured (docs/cycles-units.md, "Cornell reference"): two independent 16k bakes differ by 0.29 %
-# rel-L2, so one carries about 0.29 / sqrt(2) = 0.2 %.
-CORNELL_NOISE = 0.0029 / np.sqrt(2)
 SEEDS = (11, 12)
 # two rooms and white room at 64k (2026-12-24): at 16k their in-view noise (0.82 / 1.04 %) was
 # above the errors being measured (0.3-0.9 %); 4x the samples halves it
-DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 65536, "white_room": 65536}
+DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 65536, "white_room": 65536, "cornell": 65536}
 
 
 class Reference:
@@ -71,11 +69,6 @@ def load(bs) -> Reference | None:
     """The reference for a scene: analytic, the Cornell 16k file, or a stored Cycles pair; None if missing."""
     if bs.analytic is not None:
         return Reference(np.asarray(bs.analytic(bs), float), "analytic", noise_rel=0.0)
-    if bs.name == "cornell":
-        d = np.load(CORNELL_REF)
-        p = json.loads(str(d["params"]))
-        return Reference(np.asarray(d[bs.quantity], float), f"Cycles {p['samples']} spp, seed {p['seed']}",
-                         noise_rel=CORNELL_NOISE, params=p)
     path = find(bs.name)
     if path is None:
         return None
@@ -118,7 +111,7 @@ def main(argv=None):
     names = [n for n in args.scenes.split(",") if n] or list(bench_scenes.SCENES)
     for name in names:
         bs = bench_scenes.SCENES[name]()
-        if bs.analytic is not None or name == "cornell":
+        if bs.analytic is not None:
             continue
         if find(name) and not args.force:
             print(f"{name}: reference present ({os.path.relpath(find(name), ROOT)})")

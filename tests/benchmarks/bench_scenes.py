@@ -287,7 +287,7 @@ def cornell() -> BenchScene:
     cam = {k: cam[k] for k in ("position", "rotation", "lens", "sensor_width", "sensor_height", "sensor_fit",
                                "resolution", "clip_start")}
     return BenchScene("cornell", "Cornell box (published geometry, 8x8 cuts)", objs, cam, excluded=("light",),
-                      notes="reference: tests/data/cornell_combined_16k.npz (Cycles 16384 spp, seed 7)")
+                      notes="reference: tests/data/benchmarks/cornell.npz (Cycles 2 x 32768 spp, seeds 11 + 12)")
 
 
 FURNACE_RHO = 0.9
