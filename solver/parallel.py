@@ -14,7 +14,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
-_state = threading.local()  # .inside: this thread is running a chunk
+_state = threading.local()  # .inside: this thread is running a chunk; .pooled: on a pool thread
 _pools: dict[int, ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
 
@@ -24,6 +24,13 @@ def _pool(threads: int) -> ThreadPoolExecutor:
         if threads not in _pools:
             _pools[threads] = ThreadPoolExecutor(threads, thread_name_prefix="radiosity-chunk")
         return _pools[threads]
+
+
+def sharing_cores() -> bool:
+    """Is this thread one of the pool's, running a chunk beside others? Work it starts then
+    stays on it: the cores are taken (the ray caster handing each of two gather parts' rays to
+    threads of its own made the gather 16 % slower than casting them in the part's thread)."""
+    return getattr(_state, "pooled", False)
 
 
 def spans(n: int, size: int) -> list[tuple[int, int]]:
@@ -39,13 +46,13 @@ def map_chunks(fn, chunks: list, rng: np.random.Generator | None, threads: int, 
     started chunk has stopped (they share the caller's arrays and ray caster)."""
     seeds = rng.integers(2 ** 63, size=len(chunks)) if rng is not None else None
 
-    def run(k):
-        inside = getattr(_state, "inside", False)
-        _state.inside = True
+    def run(k, pooled=False):
+        inside, was_pooled = getattr(_state, "inside", False), getattr(_state, "pooled", False)
+        _state.inside, _state.pooled = True, was_pooled or pooled
         try:
             return fn(k, chunks[k], np.random.default_rng(seeds[k]) if seeds is not None else None)
         finally:
-            _state.inside = inside
+            _state.inside, _state.pooled = inside, was_pooled
 
     if threads <= 1 or len(chunks) <= 1 or getattr(_state, "inside", False):
         out = []
@@ -54,7 +61,7 @@ def map_chunks(fn, chunks: list, rng: np.random.Generator | None, threads: int, 
             if on_done is not None:
                 on_done(k + 1, len(chunks))
         return out
-    futures = [_pool(threads).submit(run, k) for k in range(len(chunks))]
+    futures = [_pool(threads).submit(run, k, True) for k in range(len(chunks))]
     out = []
     try:
         for k, f in enumerate(futures):

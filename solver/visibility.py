@@ -14,6 +14,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from embreex import mesh_construction, rtcore_scene
 
+from .parallel import sharing_cores
+
 # Relative to the scene diagonal: how far ray ends stay off the surfaces they
 # start or end on (self-shadowing acne vs. leaks through walls that meet).
 SURFACE_OFFSET = 2e-6
@@ -75,7 +77,8 @@ class RayCaster:
                                        query=query, **kw)
 
         chunks = [(a, min(a + BATCH, n)) for a in range(0, n, BATCH)]
-        if self._pool is None or len(chunks) == 1 and n < 4096:
+        # (on a pool thread the other cores run the batch's other chunks: cast here)
+        if self._pool is None or sharing_cores() or len(chunks) == 1 and n < 4096:
             for a, b in chunks:
                 work(a, b)
         else:
