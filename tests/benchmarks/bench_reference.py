@@ -66,7 +66,7 @@ def find(name):
 
 
 def load(bs) -> Reference | None:
-    """The reference for a scene: analytic, the Cornell 16k file, or a stored Cycles pair; None if missing."""
+    """The reference for a scene: analytic or a stored Cycles pair; None if missing."""
     if bs.analytic is not None:
         return Reference(np.asarray(bs.analytic(bs), float), "analytic", noise_rel=0.0)
     path = find(bs.name)
