@@ -34,8 +34,9 @@ DATA_DIR = os.path.join(ROOT, "tests", "data", "benchmarks")
 CACHE_DIR = os.path.join(ROOT, "tests", ".cache", "benchmarks")
 SEEDS = (11, 12)
 # two rooms and white room at 64k (2026-12-24): at 16k their in-view noise (0.82 / 1.04 %) was
-# above the errors being measured (0.3-0.9 %); 4x the samples halves it
-DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 65536, "white_room": 65536, "cornell": 65536}
+# above the errors being measured (0.3-0.9 %); 4x the samples halves it. The two rooms at 128k
+# since 18:01 that day (in view 0.41 -> 0.30 %: the importance gain is read near 0.5 %)
+DEFAULT_SAMPLES = {"courtyard": 16384, "two_rooms": 131072, "white_room": 65536, "cornell": 65536}
 
 
 class Reference:
