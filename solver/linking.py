@@ -232,14 +232,14 @@ def _cluster_visibility(h: Hierarchy, cl: Clusters, i, si, j, sj, caster, rng, s
 
 
 def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, partial_out=None, approx=None,
-                       loose=None, strata=None):
+                       loose=None):
     """Links with a cluster end: the cluster formula, shadow rays between random members.
 
     With `partial_out` (a list), partly visible pairs are not linked: their indices into the
     input go to the list instead, for the caller to split (first links must not leak), except
     the pairs `loose` marks (bool, per input pair), which are linked as they are after the
     few rays that the pretest casts (their error bound holds whatever the visibility).
-    Without it, every pair gets one ray per stratum in `strata` (default all CLUSTER_RAYS).
+    Without it, every pair gets one ray per stratum (CLUSTER_RAYS).
     `approx`: approximate()'s result for these pairs, when the caller has it already.
     """
     _, rel, excluded, _, blind, _ = approximate(h, cl, i, si, j, sj) if approx is None else approx
@@ -247,9 +247,8 @@ def _evaluate_clusters(h: Hierarchy, cl: Clusters, i, j, si, sj, caster, rng, pa
     i, j, si, sj, rel, blind = i[live], j[live], si[live], sj[live], rel[live], blind[live]
     g0 = second_order_throughput(h, cl, i, si, j, sj)
     if partial_out is None:
-        strata = np.arange(CLUSTER_RAYS) if strata is None else np.asarray(strata)
-        vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, strata)
-        rays = np.full(len(i), len(strata))
+        vis = _cluster_visibility(h, cl, i, si, j, sj, caster, rng, np.arange(CLUSTER_RAYS))
+        rays = np.full(len(i), CLUSTER_RAYS)
     else:
         # a few strata first: a pair they already find partly visible is split without the
         # rest (the same decision as with all the rays: 63 % of the first pairs tested at 8
@@ -342,7 +341,7 @@ class Relevance:
 
 
 def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, split_partial: bool, reporter=None,
-                   relevance: Relevance | None = None, admissible_ratio: float | None = None, strata=None):
+                   relevance: Relevance | None = None, admissible_ratio: float | None = None):
     """Pairs with a cluster end, in chunks (a round holds millions, and 16 shadow rays per
     pair made the temporaries, not the links, the bake's peak memory): admissible pairs are
     linked, and partly visible ones too unless ``split_partial``; with ``relevance``, so are
@@ -363,7 +362,7 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
         if len(ok):
             hidden = [] if split_partial else None
             linked = _evaluate_clusters(h, cl, ea[ok], eb[ok], sa[ok], sb[ok], caster, gen, hidden,
-                                        tuple(x[ok_local] for x in approx), loose[ok_local], strata)
+                                        tuple(x[ok_local] for x in approx), loose[ok_local])
             if hidden:
                 split.append(ok[hidden[0]])
         if reporter is not None:
@@ -379,8 +378,7 @@ def _link_or_split(h: Hierarchy, cl: Clusters, ea, sa, eb, sb, caster, rng, spli
 
 def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_progress=None,
                   max_links: int | None = None, split_partial: bool = True,
-                  relevance: Relevance | None = None, admissible_ratio: float | None = None,
-                  strata=None) -> tuple[Links, bool]:
+                  relevance: Relevance | None = None, admissible_ratio: float | None = None) -> tuple[Links, bool]:
     """Links from the top of the cluster tree down to pairs the cluster formula can hold.
 
     Every pair of member patches is covered exactly once: a pair of ends is linked when it
@@ -391,8 +389,7 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
     Once splitting would pass ``max_links``, pairs are linked where they are (cluster formula,
     partial visibility and a large error estimate that refinement can act on); only cluster
     interiors are still opened, which adds at most one link per cluster. So are partly visible
-    pairs without ``split_partial`` (then tested with one shadow ray per stratum in
-    ``strata``, default all), and pairs whose error ``relevance`` bounds below its
+    pairs without ``split_partial`` (then tested with one shadow ray per stratum), and pairs whose error ``relevance`` bounds below its
     threshold. Returns (links, whether the budget stopped the splitting).
     """
     top = cl.top
@@ -421,7 +418,7 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
         m = np.flatnonzero(~el)
         ea, sa, eb, sb, pa, pb = ea[m], sa[m], eb[m], sb[m], pa[m], pb[m]
         linked, split, spared = _link_or_split(h, cl, ea, sa, eb, sb, caster, rng, split_partial and not full,
-                                               reporter, relevance, admissible_ratio, strata)
+                                               reporter, relevance, admissible_ratio)
         if relevance is not None:
             relevance.loose_links += spared
         parts.append(linked)
