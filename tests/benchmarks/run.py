@@ -15,7 +15,10 @@ scene is reported, the others still run):
   sampling and denoising off; the wall time is the bake operator (after one untimed 1-spp warm-up
   that loads the kernels);
 * each sweep stops when its time budget (``--budget`` seconds per method per scene) would be
-  exceeded by the next, larger run.
+  exceeded by the next, larger run;
+* the methods take turns (ours with and without importance at each threshold), and a run under
+  REPEAT_UNDER seconds is timed ``--repeats`` times (default 3) with the median shown, so that the
+  host's drift in speed (~1.5x over an hour on a shared machine) does not decide a ratio.
 
 Errors per bake, per vertex (POINT domain: the corners of a vertex averaged, as Cycles writes),
 emitters left out: relative RMS ``|x - r|_2 / |r|_2`` over all RGB values of all scored vertices
@@ -60,9 +63,11 @@ QUICK_SCENES = ["squares_parallel", "squares_perpendicular", "furnace"]
 TARGETS = [0.05, 0.02, 0.01, 0.005]
 CORNELL_BUDGET = 240.0
 CYCLES_SEED = 1
+REPEATS = 3  # a run under REPEAT_UNDER seconds is timed this many times, and the median counts
+REPEAT_UNDER = 10.0
 METHODS = ["ours", "ours, no importance", "Cycles"]
 COLORS = {"ours": "tab:blue", "ours, no importance": "tab:green", "Cycles": "tab:red"}
-CSV_FIELDS = ["scene", "method", "param", "seconds", "err_all", "err_view", "max_rel", "err_all_raw",
+CSV_FIELDS = ["scene", "method", "param", "seconds", "runs", "seconds_min", "seconds_max", "err_all", "err_view", "max_rel", "err_all_raw",
               "err_view_raw", "max_rel_raw", "pp_rel_all", "noise_all", "noise_view", "estimated_error",
               "est_over_measured", "elements", "links", "rays", "stop_reason", "n_all", "n_view", "reference"]
 
@@ -119,10 +124,64 @@ def time_to_reach(points, target):
     return None
 
 
+def sweep(methods, params, budget, growth, run, record, failed, repeats, seconds_of=None):
+    """Run each method at each param in turn (cheapest first) until its budget is spent.
+
+    run(method, param, spent) -> (result, repeatable); record(method, param, result, times).
+    Methods take turns at each param, so a drift of the host's speed (~1.5x over an hour on the
+    shared machine) falls on all of them alike; a method stops when its next run, guessed at
+    `growth` x its last, would take its spent time past `budget`. A run under REPEAT_UNDER
+    seconds that is repeatable (same inputs, same seed: the same result; not one a time limit
+    ended) is timed `repeats` times, the methods' repeats taking turns too, and its time is the
+    median. Only first runs count against the budget. seconds_of(result) gives a run's time where
+    the run times itself (Cycles: the bake operator alone); default: the wall time of run.
+    """
+    spent = {m: 0.0 for m in methods}
+    last = {m: 0.0 for m in methods}
+    live = list(methods)
+    for param in params:
+        done = []  # (method, result, times) of the runs at this param to repeat
+        for m in list(live):
+            if last[m] and spent[m] + growth * last[m] > budget:
+                live.remove(m)
+                continue
+            try:
+                t0 = time.perf_counter()
+                res, repeatable = run(m, param, spent[m])
+                dt = time.perf_counter() - t0 if seconds_of is None else seconds_of(res)
+            except Exception as exc:  # noqa: BLE001 - reported, not fatal
+                failed(m, param, exc)
+                live.remove(m)
+                continue
+            spent[m] += dt
+            last[m] = dt
+            if repeats > 1 and repeatable and dt < REPEAT_UNDER:
+                done.append((m, res, [dt]))
+            else:
+                record(m, param, res, [dt])
+        for _ in range(repeats - 1):
+            for m, _res, times in done:
+                t0 = time.perf_counter()
+                out, _ = run(m, param, spent[m] - times[0])  # the same time limit as the first run
+                times.append(time.perf_counter() - t0 if seconds_of is None else seconds_of(out))
+                del out
+        for m, res, times in done:
+            record(m, param, res, times)
+
+
+def timing(times):
+    """A row's time columns: the median of the timed runs, their count, min and max."""
+    return dict(seconds=float(np.median(times)), runs=len(times), seconds_min=min(times), seconds_max=max(times))
+
+
+def runs_text(times):
+    return "1 run" if len(times) == 1 else f"median of {len(times)}, {min(times):.2f}-{max(times):.2f} s"
+
+
 # --------------------------------------------------------------------------- worker (one scene)
 
 
-def run_scene(name, thresholds, samples, budget, log, checkpoint=lambda res: None):
+def run_scene(name, thresholds, samples, budget, log, checkpoint=lambda res: None, repeats=REPEATS):
     import bench_reference
     import bench_scenes
     from solver import Settings, bake
@@ -141,56 +200,54 @@ def run_scene(name, thresholds, samples, budget, log, checkpoint=lambda res: Non
     partial = {"info": info, "rows": rows, "series": series, "errors": errors, "partial": True}
     checkpoint(partial)
 
-    for method, imp in (("ours", True), ("ours, no importance", False)):
-        spent, last = 0.0, 0.0
-        for eps in thresholds:
-            if last and spent + 1.5 * last > budget:
-                break
-            try:
-                t0 = time.perf_counter()
-                res = bake(scene, pts, Settings(use_importance=imp, error_threshold=eps,
-                                                time_limit=max(5.0, 0.5 * (budget - spent))))
-                dt = time.perf_counter() - t0
-            except Exception as exc:  # noqa: BLE001 - reported, not fatal
-                errors.append(f"{method} eps={eps}: {type(exc).__name__}: {exc}")
-                log(f"{name}: {errors[-1]}")
-                break
-            spent += dt
-            last = dt
-            x = bench_scenes.average_to_vertices(getattr(res, bs.quantity), corner_vertex, nv)
-            m = metrics(x, ref, keep, view)
-            rep = res.report
-            tot = rep.get("totals", {})
-            est = float(tot.get("estimated_error", float("nan")))
-            measured = m["err_view"] if rep.get("importance") else m["err_all"]
-            row = dict(scene=name, method=method, param=eps, seconds=dt, estimated_error=est,
-                       est_over_measured=est / measured if measured > 0 else float("nan"),
-                       elements=tot.get("elements"), links=tot.get("links"), rays=tot.get("rays"),
-                       stop_reason=rep.get("stop_reason"), **m)
-            rows.append(row)
-            series[f"{method} eps={eps}"] = [(it["seconds"], it["estimated_error"]) for it in rep.get("iterations", [])]
-            checkpoint(partial)
-            log(f"{name}: {method:20s} eps={eps:<6g} {dt:7.2f} s  all {pct(m['err_all']):>9s}  "
-                f"in view {pct(m['err_view']):>9s}  max {pct(m['max_rel']):>9s}  est {pct(est):>9s}  "
-                f"({rep.get('stop_reason')})")
+    def ours(method, eps, spent):
+        imp = method == "ours"
+        res = bake(scene, pts, Settings(use_importance=imp, error_threshold=eps,
+                                        time_limit=max(5.0, 0.5 * (budget - spent))))
+        return res, res.report.get("stop_reason") != "time limit"
+
+    def our_row(method, eps, res, times):
+        x = bench_scenes.average_to_vertices(getattr(res, bs.quantity), corner_vertex, nv)
+        m = metrics(x, ref, keep, view)
+        rep = res.report
+        tot = rep.get("totals", {})
+        est = float(tot.get("estimated_error", float("nan")))
+        measured = m["err_view"] if rep.get("importance") else m["err_all"]
+        rows.append(dict(scene=name, method=method, param=eps, **timing(times), estimated_error=est,
+                         est_over_measured=est / measured if measured > 0 else float("nan"),
+                         elements=tot.get("elements"), links=tot.get("links"), rays=tot.get("rays"),
+                         stop_reason=rep.get("stop_reason"), **m))
+        series[f"{method} eps={eps}"] = [(it["seconds"], it["estimated_error"]) for it in rep.get("iterations", [])]
+        checkpoint(partial)
+        log(f"{name}: {method:20s} eps={eps:<6g} {rows[-1]['seconds']:7.2f} s  all {pct(m['err_all']):>9s}  "
+            f"in view {pct(m['err_view']):>9s}  max {pct(m['max_rel']):>9s}  est {pct(est):>9s}  "
+            f"({rep.get('stop_reason')}; {runs_text(times)})")
+
+    def failed(method, param, exc):
+        errors.append(f"{method} {param}: {type(exc).__name__}: {exc}")
+        log(f"{name}: {errors[-1]}")
+
+    sweep(["ours", "ours, no importance"], thresholds, budget, 1.5, ours, our_row, failed, repeats)
 
     try:
         from bench_cycles import CyclesBaker
 
         baker = CyclesBaker(bs)
         baker.bake(1, CYCLES_SEED + 1000)  # warm-up: kernels, untimed
-        spent, last = 0.0, 0.0
-        for spp in samples:
-            if last and spent + 4 * last > budget:
-                break
+
+        def cycles(method, spp, spent):
             x, dt = baker.bake(spp, CYCLES_SEED)
-            spent += dt
-            last = dt
-            m = metrics(x, ref, keep, view)
-            rows.append(dict(scene=name, method="Cycles", param=spp, seconds=dt, **m))
+            return (x, dt), True
+
+        def cycles_row(method, spp, out, times):
+            m = metrics(out[0], ref, keep, view)
+            rows.append(dict(scene=name, method="Cycles", param=spp, **timing(times), **m))
             checkpoint(partial)
-            log(f"{name}: {'Cycles':20s} spp={spp:<6d} {dt:7.2f} s  all {pct(m['err_all']):>9s}  "
-                f"in view {pct(m['err_view']):>9s}  max {pct(m['max_rel']):>9s}")
+            log(f"{name}: {'Cycles':20s} spp={spp:<6d} {rows[-1]['seconds']:7.2f} s  all {pct(m['err_all']):>9s}  "
+                f"in view {pct(m['err_view']):>9s}  max {pct(m['max_rel']):>9s}  ({runs_text(times)})")
+
+        sweep(["Cycles"], samples, budget, 4.0, cycles, cycles_row, failed, repeats,
+              seconds_of=lambda out: out[1])
     except Exception as exc:  # noqa: BLE001
         errors.append(f"Cycles: {type(exc).__name__}: {exc}")
         log(f"{name}: {errors[-1]}")
@@ -273,7 +330,8 @@ def tables(results):
             out.append("| no importance / ours (importance gain) | in view | " + " | ".join(
                 ratio_text(c, o, maxt["ours, no importance"], maxt["ours"]).replace("Cycles", "no importance")
                 for c, o in zip(tt["ours, no importance", "err_view"], tt["ours", "err_view"])) + " | | |")
-        ours_rows = [r for r in rows if r["method"].startswith("ours") and np.isfinite(r.get("est_over_measured", np.nan))]
+        ours_rows = sorted((r for r in rows if r["method"].startswith("ours") and np.isfinite(r.get("est_over_measured", np.nan))),
+                           key=lambda r: r["method"] != "ours")  # with importance first (the sweeps take turns)
         if ours_rows:
             ratios = [r["est_over_measured"] for r in ours_rows]
             out.append("")
@@ -418,6 +476,8 @@ def main(argv=None):
     ap.add_argument("--docs", action="store_true", help="write into docs/benchmarks/ and docs/benchmarks.md")
     ap.add_argument("--timeout", type=float, default=0.0,
                     help="seconds before a scene's worker is stopped (default 4 x its budget + 180)")
+    ap.add_argument("--repeats", type=int, default=0,
+                    help=f"timed runs of each bake under {REPEAT_UNDER:g} s, the median counts (default {REPEATS}, quick 1)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--json", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -426,6 +486,7 @@ def main(argv=None):
     thresholds = [float(x) for x in args.thresholds.split(",") if x] or ([0.04] if args.quick else THRESHOLDS)
     samples = [int(x) for x in args.samples.split(",") if x] or ([4, 16] if args.quick else SAMPLES)
     budget = args.budget or (20.0 if args.quick else 75.0)
+    repeats = max(1, args.repeats or (1 if args.quick else REPEATS))
     budgets = {} if args.quick else {"cornell": max(budget, CORNELL_BUDGET)}
     for item in filter(None, args.scene_budget.split(",")):
         k, v = item.split("=")
@@ -440,7 +501,7 @@ def main(argv=None):
             os.replace(args.json + ".tmp", args.json)
 
         try:
-            res = run_scene(args.worker, thresholds, samples, budget, log, checkpoint)
+            res = run_scene(args.worker, thresholds, samples, budget, log, checkpoint, repeats)
         except Exception:  # noqa: BLE001
             res = {"scene": args.worker, "failure": traceback.format_exc(limit=3).strip().splitlines()[-1],
                    "traceback": traceback.format_exc()}
@@ -484,7 +545,8 @@ def main(argv=None):
                 f"CPU time stolen by the host {stolen_share(ticks_at_start, cpu_ticks())}; "
                 f"budget {budget:g} s per method per scene "
                 f"({', '.join(f'{k} {v:g} s' for k, v in budgets.items()) or 'no exceptions'}); "
-                f"our thresholds {thresholds}; Cycles spp {samples}.\n\n")
+                f"our thresholds {thresholds}; Cycles spp {samples}; each run under {REPEAT_UNDER:g} s timed "
+                f"{repeats} times, the median shown (the methods taking turns).\n\n")
         block = head + tables(results)
         with open(os.path.join(side, "tables.md"), "w") as f:
             f.write(block.replace("](benchmarks/", f"]({os.path.relpath(out, side)}/"))
@@ -502,9 +564,11 @@ def main(argv=None):
         fd, jpath = tempfile.mkstemp(prefix=f"bench-{name}-", suffix=".json")
         os.close(fd)
         b = budgets.get(name, budget)
-        deadline_s = timeout or (4 * b + 180)  # 3 sweeps of ~b each, one overshoot, set-up
+        # 3 sweeps of ~b each, one overshoot, set-up, and at most every run repeated
+        deadline_s = timeout or (4 * b + 180 + (repeats - 1) * REPEAT_UNDER * (2 * len(thresholds) + len(samples)))
         cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, "--json", jpath, "--budget", str(b),
-               "--thresholds", ",".join(map(str, thresholds)), "--samples", ",".join(map(str, samples))]
+               "--thresholds", ",".join(map(str, thresholds)), "--samples", ",".join(map(str, samples)),
+               "--repeats", str(repeats)]
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         watchdog = threading.Timer(deadline_s, proc.kill)  # a hanging worker is stopped, the run goes on

@@ -1,5 +1,6 @@
 """Fast checks of the benchmark's own arithmetic (no bpy, no solver run): the analytic references,
-the error metrics and the time-to-reach interpolation the tables are built from."""
+the error metrics, the time-to-reach interpolation the tables are built from, and the sweeps'
+order, repeats and budgets."""
 import importlib.util
 import sys
 from pathlib import Path
@@ -109,3 +110,35 @@ def test_scale_targets_from_a_single_cycles_count():
     assert t["cycles_seen_s"] == pytest.approx(40.0) and not t["cycles_seen_measured"]
     assert t["cycles_whole_s"] == pytest.approx(120.0)
     assert t["ours_s"] == pytest.approx(5.0) and t["ours_peak_mb"] == 500
+
+
+def test_sweep_takes_turns_repeats_short_runs_and_stops_each_method_at_its_budget():
+    # fake runs: method a takes 1 s per param step, b 4 s; a time-limited run is not repeatable
+    cost = {"a": [1.0, 2.0, 3.0], "b": [4.0, 8.0, 16.0]}
+    calls, rows, clock = [], {}, [0.0]
+
+    def run(m, k, spent):
+        calls.append((m, k, spent))
+        return (m, k), not (m == "a" and k == 2)
+
+    def record(m, k, res, times):
+        rows[(m, k)] = bench_run.timing(times)
+
+    # the run's own time, not the wall clock: repeats come out 1.0, 1.1, 1.2 x the cost
+    times_seen = {}
+
+    def seconds_of(res):
+        n = times_seen[res] = times_seen.get(res, -1) + 1
+        return cost[res[0]][res[1]] * (1.0 + 0.1 * n)
+
+    bench_run.sweep(["a", "b"], [0, 1, 2], 14.0, 1.5, run, record, lambda *a: None, 3, seconds_of=seconds_of)
+    # turns at each param; repeats after both first runs; b stops at k = 2 (12 + 1.5 x 8 > 14)
+    assert [c[:2] for c in calls] == [("a", 0), ("b", 0), ("a", 0), ("b", 0), ("a", 0), ("b", 0),
+                                      ("a", 1), ("b", 1), ("a", 1), ("b", 1), ("a", 1), ("b", 1),
+                                      ("a", 2)]
+    # a repeat gets the time limit of its first run: the budget spent before it
+    assert [c[2] for c in calls[:6]] == [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert calls[8][2] == 1.0 and calls[9][2] == 4.0
+    assert rows[("a", 0)] == {"seconds": 1.1, "runs": 3, "seconds_min": 1.0, "seconds_max": 1.2}
+    assert rows[("a", 2)]["runs"] == 1  # time limited: timed once
+    assert ("b", 2) not in rows
