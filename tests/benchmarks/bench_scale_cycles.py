@@ -1,7 +1,7 @@
 """The scaling interior against Cycles (issue 7): in-view error, time and peak memory, ours and Cycles'.
 
     python tests/benchmarks/bench_scale_cycles.py [--rooms 3 13 53] [--cells 16] [--errors 0.04 0.01]
-        [--samples 256 1024 4096] [--reference-samples 32768] [--out JSON]
+        [--samples 256 1024 4096] [--reference-samples 32768] [--no-importance] [--out JSON]
 
 The scene is bench_scale.py's row of furnished rooms (one object per grid), at each size given.
 Its camera sees some 660 vertices on some twenty grids in the first rooms. Cycles bakes only
@@ -19,7 +19,9 @@ those grids, with every object taking part in the light transport:
   (some 1 s apiece here), and the scene has 1530 objects.
 
 Ours bakes every vertex of the scene (the add-on's default: importance on, the final gather where
-the camera looks). Each bake runs in its own process, so the peak resident memory is its own
+the camera looks); with --no-importance also without importance ("ours, no importance": every
+point gathered, refinement everywhere), for the importance gain as the share of the scene the
+camera sees shrinks with the rooms. Each bake runs in its own process, so the peak resident memory is its own
 (Cycles' includes bpy and the Blender scene). Errors are run.py's: relative RMS over the in-view
 vertices (POINT domain, emitters left out), corrected by the reference's own noise. Prints a table
 per size, then time and memory to 2 % and 1 % in view per size and the fitted exponents.
@@ -48,6 +50,7 @@ from run import metrics, pct, time_to_reach  # noqa: E402
 
 CYCLES_SEED = 1
 TARGETS = (0.02, 0.01)
+OURS = ("ours", "ours, no importance")
 
 
 def seen_grids(bs):
@@ -65,14 +68,14 @@ def peak_mb():
 # --------------------------------------------------------------------------- child processes
 
 
-def child_ours(rooms, cells, eps, out):
+def child_ours(rooms, cells, eps, out, importance=True):
     from solver import Settings, bake
 
     bs = bench_scale.interior_bench(rooms, cells)
     *_, rows = seen_grids(bs)
     scene, pts, corner_vertex, nv = bench_scenes.to_solver(bs)
     t0 = time.perf_counter()
-    res = bake(scene, pts, Settings(use_importance=True, error_threshold=eps))
+    res = bake(scene, pts, Settings(use_importance=importance, error_threshold=eps))
     dt = time.perf_counter() - t0
     x = bench_scenes.average_to_vertices(res.combined, corner_vertex, nv)
     np.save(out, x[rows])
@@ -160,12 +163,14 @@ def run_size(rooms, args, log):
     out_rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for eps in args.errors:
-            f = os.path.join(tmp, f"ours{eps}.npy")
-            r = spawn(rooms, args.cells, "--child-ours", eps, f)
-            m = scored(np.load(f), ref, keep_r, view_r)
-            out_rows.append({"method": "ours", "param": eps, **r, **m})
-            log(f"ours eps {eps}: {r['seconds']:.1f} s, {r['peak_mb']:.0f} MB, in view {pct(m['err_view'])} "
-                f"(raw {pct(m['err_view_raw'])}), estimated {pct(r['estimated_error'])}")
+            for method in OURS if args.no_importance else OURS[:1]:
+                f = os.path.join(tmp, f"ours{eps}.npy")
+                extra = ["--child-no-importance"] if method != "ours" else []
+                r = spawn(rooms, args.cells, "--child-ours", eps, *extra, f)
+                m = scored(np.load(f), ref, keep_r, view_r)
+                out_rows.append({"method": method, "param": eps, **r, **m})
+                log(f"{method} eps {eps}: {r['seconds']:.1f} s, {r['peak_mb']:.0f} MB, in view {pct(m['err_view'])} "
+                    f"(raw {pct(m['err_view_raw'])}), estimated {pct(r['estimated_error'])}")
         bakes = [[s, CYCLES_SEED] for s in args.samples]
         f = os.path.join(tmp, "cycles.npz")
         r = spawn(rooms, args.cells, "--child-cycles", json.dumps(bakes), f)
@@ -196,7 +201,9 @@ def targets(out_rows, vertex_ratio):
         first = next((r for r in sorted(ours, key=lambda r: r["seconds"]) if r["err_view"] <= target), None)
         tc = time_to_reach([(r["seconds"], r["err_view"]) for r in cyc], target)
         spp = big["param"] * (big["err_view"] / target) ** 2
+        plain = time_to_reach([(r["seconds"], r["err_view"]) for r in out_rows if r["method"] == OURS[1]], target)
         out[str(target)] = {"ours_s": to[0] if to else None, "ours_at_or_before": bool(to and not to[1]),
+                            "plain_s": plain[0] if plain else None, "plain_at_or_before": bool(plain and not plain[1]),
                             "ours_peak_mb": first["peak_mb"] if first else None,
                             "cycles_seen_s": tc[0] if tc else big["seconds"] * spp / big["param"],
                             "cycles_seen_measured": tc is not None, "cycles_spp": spp,
@@ -211,7 +218,7 @@ def size_table(size):
              "| method | setting | seconds | peak MB | in-view error | raw | bias | estimated |",
              "|---|---|---|---|---|---|---|---|"]
     for r in size["rows"]:
-        ours = r["method"] == "ours"
+        ours = r["method"] in OURS
         lines.append(f"| {r['method']} | {'ε ' + str(r['param']) if ours else str(r['param']) + ' spp, seen grids'} | "
                      f"{r['seconds']:.1f} | {r['peak_mb']:.0f} | {pct(r['err_view'])} | {pct(r['err_view_raw'])} | "
                      f"{r['bias_view'] * 100:+.2f} % | "
@@ -220,8 +227,10 @@ def size_table(size):
 
 
 def summary(sizes):
+    plain = any(r["method"] == OURS[1] for z in sizes for r in z["rows"])
     lines = ["| rooms | triangles | in-view error | ours s | ours peak MB | Cycles s, seen grids | seen / ours | "
-             "Cycles s, whole scene (extrapolated) | whole / ours |", "|---|---|---|---|---|---|---|---|---|"]
+             "Cycles s, whole scene (extrapolated) | whole / ours |" + (" no importance s | importance gain |" if plain else ""),
+             "|---|---|---|---|---|---|---|---|---|" + ("---|---|" if plain else "")]
     for z in sizes:
         for target, t in z["targets"].items():
             o = "not reached" if t["ours_s"] is None else f"{'≤ ' if t['ours_at_or_before'] else ''}{t['ours_s']:.0f}"
@@ -231,7 +240,8 @@ def summary(sizes):
                            (f"{ge}{t['cycles_seen_s'] / t['ours_s']:.1f}×", f"{ge}{t['cycles_whole_s'] / t['ours_s']:.0f}×"))
             mb = "–" if t["ours_peak_mb"] is None else f"{t['ours_peak_mb']:.0f}"
             lines.append(f"| {z['rooms']} | {z['triangles']} | {pct(float(target))} | {o} | {mb} | {c} | {seen} | "
-                         f"~{t['cycles_whole_s']:.0f} ({t['cycles_spp']:.0f} spp) | {ratio} |")
+                         f"~{t['cycles_whole_s']:.0f} ({t['cycles_spp']:.0f} spp) | {ratio} |" +
+                         (f" {gain_text(t)} |" if plain else ""))
     if len(sizes) >= 2:
         tri = np.log([z["triangles"] for z in sizes])
         for eps in sorted({r["param"] for r in sizes[0]["rows"] if r["method"] == "ours"}, reverse=True):
@@ -242,6 +252,20 @@ def summary(sizes):
     return "\n".join(lines)
 
 
+def gain_text(t):
+    """'no importance s | importance gain' cells: time to the target without importance, over ours."""
+    p, o = t.get("plain_s"), t["ours_s"]
+    if p is None:
+        return "not reached | –"
+    at = "≤ " if t["plain_at_or_before"] else ""
+    if o is None:
+        return f"{at}{p:.0f} | < 1×"
+    # both at their first bake: the ratio of those bakes' times (neither is exact)
+    ge = "~" if t["plain_at_or_before"] and t["ours_at_or_before"] else ("≥ " if t["ours_at_or_before"] else
+                                                                            "≤ " if t["plain_at_or_before"] else "")
+    return f"{at}{p:.0f} | {ge}{p / o:.1f}×"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rooms", type=int, nargs="+", default=[3, 13, 53], help="sizes, in rooms")
@@ -250,12 +274,15 @@ def main():
     ap.add_argument("--samples", type=int, nargs="+", default=[256, 1024, 4096], help="Cycles' sweep")
     ap.add_argument("--reference-samples", type=int, default=32768)
     ap.add_argument("--out", help="write the results as JSON")
+    ap.add_argument("--no-importance", action="store_true", help="our bakes also without importance (the gain)")
     ap.add_argument("--child-ours", type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--child-no-importance", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--child-cycles", help=argparse.SUPPRESS)
     ap.add_argument("child_out", nargs="?", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child_ours is not None:
-        print(json.dumps(child_ours(args.rooms[0], args.cells, args.child_ours, args.child_out)))
+        print(json.dumps(child_ours(args.rooms[0], args.cells, args.child_ours, args.child_out,
+                                    not args.child_no_importance)))
         return
     if args.child_cycles is not None:
         print(json.dumps(child_cycles(args.rooms[0], args.cells, json.loads(args.child_cycles), args.child_out)))
