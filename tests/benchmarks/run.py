@@ -67,9 +67,10 @@ REPEATS = 3  # a run under REPEAT_UNDER seconds is timed this many times, and th
 REPEAT_UNDER = 10.0
 METHODS = ["ours", "ours, no importance", "Cycles"]
 COLORS = {"ours": "tab:blue", "ours, no importance": "tab:green", "Cycles": "tab:red"}
-CSV_FIELDS = ["scene", "method", "param", "seconds", "runs", "seconds_min", "seconds_max", "err_all", "err_view", "max_rel", "err_all_raw",
-              "err_view_raw", "max_rel_raw", "pp_rel_all", "noise_all", "noise_view", "estimated_error",
-              "est_over_measured", "elements", "links", "rays", "stop_reason", "n_all", "n_view", "reference"]
+CSV_FIELDS = ["scene", "method", "param", "seconds", "runs", "seconds_min", "seconds_max", "err_all", "err_view",
+              "max_rel", "err_all_raw", "err_view_raw", "max_rel_raw", "pp_rel_all", "noise_all", "noise_view",
+              "estimated_error", "est_over_measured", "elements", "links", "rays", "stop_reason", "n_all", "n_view",
+              "reference"]
 
 
 # --------------------------------------------------------------------------- metrics
@@ -330,7 +331,8 @@ def tables(results):
             out.append("| no importance / ours (importance gain) | in view | " + " | ".join(
                 ratio_text(c, o, maxt["ours, no importance"], maxt["ours"]).replace("Cycles", "no importance")
                 for c, o in zip(tt["ours, no importance", "err_view"], tt["ours", "err_view"])) + " | | |")
-        ours_rows = sorted((r for r in rows if r["method"].startswith("ours") and np.isfinite(r.get("est_over_measured", np.nan))),
+        ours_rows = sorted((r for r in rows if r["method"].startswith("ours")
+                            and np.isfinite(r.get("est_over_measured", np.nan))),
                            key=lambda r: r["method"] != "ours")  # with importance first (the sweeps take turns)
         if ours_rows:
             ratios = [r["est_over_measured"] for r in ours_rows]
@@ -477,7 +479,8 @@ def main(argv=None):
     ap.add_argument("--timeout", type=float, default=0.0,
                     help="seconds before a scene's worker is stopped (default 4 x its budget + 180)")
     ap.add_argument("--repeats", type=int, default=0,
-                    help=f"timed runs of each bake under {REPEAT_UNDER:g} s, the median counts (default {REPEATS}, quick 1)")
+                    help=f"timed runs of each bake under {REPEAT_UNDER:g} s, the median counts "
+                         f"(default {REPEATS}, quick 1)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--json", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
