@@ -389,8 +389,9 @@ def initial_links(h: Hierarchy, cl: Clusters, caster, rng, reporter=None, on_pro
     Once splitting would pass ``max_links``, pairs are linked where they are (cluster formula,
     partial visibility and a large error estimate that refinement can act on); only cluster
     interiors are still opened, which adds at most one link per cluster. So are partly visible
-    pairs without ``split_partial`` (then tested with one shadow ray per stratum), and pairs whose error ``relevance`` bounds below its
-    threshold. Returns (links, whether the budget stopped the splitting).
+    pairs without ``split_partial`` (then tested with one shadow ray per stratum), and pairs
+    whose error ``relevance`` bounds below its threshold. Returns (links, whether the budget
+    stopped the splitting).
     """
     top = cl.top
     k = len(top)

@@ -140,6 +140,12 @@ def sweep(methods, params, budget, growth, run, record, failed, repeats, seconds
     spent = {m: 0.0 for m in methods}
     last = {m: 0.0 for m in methods}
     live = list(methods)
+
+    def timed(m, param, before):
+        t0 = time.perf_counter()
+        res, repeatable = run(m, param, before)
+        return res, repeatable, time.perf_counter() - t0 if seconds_of is None else seconds_of(res)
+
     for param in params:
         done = []  # (method, result, times) of the runs at this param to repeat
         for m in list(live):
@@ -147,9 +153,7 @@ def sweep(methods, params, budget, growth, run, record, failed, repeats, seconds
                 live.remove(m)
                 continue
             try:
-                t0 = time.perf_counter()
-                res, repeatable = run(m, param, spent[m])
-                dt = time.perf_counter() - t0 if seconds_of is None else seconds_of(res)
+                res, repeatable, dt = timed(m, param, spent[m])
             except Exception as exc:  # noqa: BLE001 - reported, not fatal
                 failed(m, param, exc)
                 live.remove(m)
@@ -162,10 +166,7 @@ def sweep(methods, params, budget, growth, run, record, failed, repeats, seconds
                 record(m, param, res, [dt])
         for _ in range(repeats - 1):
             for m, _res, times in done:
-                t0 = time.perf_counter()
-                out, _ = run(m, param, spent[m] - times[0])  # the same time limit as the first run
-                times.append(time.perf_counter() - t0 if seconds_of is None else seconds_of(out))
-                del out
+                times.append(timed(m, param, spent[m] - times[0])[2])  # the first run's time limit
         for m, res, times in done:
             record(m, param, res, times)
 
