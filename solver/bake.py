@@ -205,6 +205,19 @@ def _corner_shares(at, inverse, value, sel):
     return share, float((mean[np.unique(at[sel])] ** 2).sum())
 
 
+def _seen(on_seen_side, view, caster, positions, normals):
+    """(P,) bool: the points on a seen face side that a camera sees themselves, the benchmarks'
+    in-view set; all of on_seen_side if it has none. A vertex hidden on a seen face (the ceiling
+    right over a lamp 1 cm under it) is baked, as the face's visible part interpolates it, but
+    would dominate a relative RMS over the face sides: in the two rooms it held 89 % of their
+    squared light and put the noise part at 0.04 %, where the gather's spread at the seen
+    vertices is 0.19 %."""
+    seen = on_seen_side.copy()
+    if view is not None and seen.any():
+        seen[seen] = seen_points(view.cameras, caster, positions[seen], normals[seen])
+    return seen if seen.any() else on_seen_side
+
+
 def _change_at_points(t, b, prev, direct, rho, patch, in_view):
     """Relative RMS change of the reflected light at the bake points' leaf patches `patch` that
     the round which turned prev into b made (in view only, if given): the transport carries
@@ -961,10 +974,10 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     emit_p = np.where((tri >= 0)[:, None], emit_all[safe_tri], 0.0)
     comb = emit_p + rho_p * lit
     if estimate is not None:
-        # the points the estimate is for: gathered, and on a face side the camera sees
+        # the points the estimate is for: gathered, and seen by a camera (on a face side it sees)
         sel = g[leaf_patch[g] >= 0]
         if estimate.get("in_view") is not None:
-            sel = sel[estimate["in_view"][2 * k[sel] + side_of[sel]]]
+            sel = sel[_seen(estimate["in_view"][2 * k[sel] + side_of[sel]], view, caster, pos[sel], nrm[sel])]
         twice = pick(sel, rng)
         again = gathered_at_edges(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
         share = energy = None

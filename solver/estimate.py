@@ -1,6 +1,7 @@
 """The final error estimate, at the bake points: what the run report's totals give as
 ``estimated_error``, a relative RMS of the reflected light over the points it is meant for
-(with importance: the points on faces the camera sees), the measure the benchmarks use.
+(with importance: the points a camera sees, on face sides it sees), the measure the benchmarks
+use.
 
 Two parts, added in quadrature:
 

@@ -1,8 +1,10 @@
 """The final error estimate at the bake points (solver/estimate.py)."""
 import numpy as np
 
-from scenes import Builder, vertex_points
+from scenes import Builder, camera, vertex_points
 from solver import Settings, bake
+from solver.detector import seen_points
+from solver.visibility import RayCaster
 
 
 def floor_under_lamp(blocker: bool):
@@ -59,3 +61,37 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     assert 0.25 < noise_corners / at_corners < 1.0, (noise_corners, at_corners)
     assert 0.25 < noise / at_vertices < 1.0, (noise, at_vertices)
     assert noise < 0.8 * noise_corners, (noise, noise_corners)
+
+
+
+def test_noise_part_is_over_the_points_the_camera_sees():
+    """A lamp 1 cm under the ceiling lights the ceiling right over it with its back (Cycles'
+    emission is two-sided) 27x as brightly as the rest. That ceiling vertex is baked (its
+    triangles show past the lamp's rim and interpolate it) but no camera sees it, and as it held
+    most of the squared light at the seen face sides, the noise part over those came out a
+    fraction of what it is at the points the camera sees (the benchmarks' two rooms: 0.04 %
+    where the gather's own spread there is 0.19 %, and 0.20 % over the seen points). Here the
+    seed-to-seed spread the camera sees (which the hierarchy's sampling adds to, with two plates
+    casting shadows) is 0.44 %, the noise part over the seen points 0.091 % (over the seen face
+    sides: 0.034 %). Bar: above 1/7 of the spread and below all of it."""
+    b = Builder()
+    b.box((0, 0, 0), (2, 2, 1), n=4, rho=(0.6, 0.6, 0.6))
+    b.grid((0.75, 1.25, 0.99), (0.5, 0, 0), (0, -0.5, 0), n=1, rho=(0, 0, 0), emit=(20.0, 20.0, 20.0))
+    b.grid((0.4, 0.4, 0.3), (0.4, 0, 0), (0, 0.4, 0), n=2, rho=(0.6, 0.6, 0.6))  # shadows: random visibility
+    b.grid((0.4, 0.8, 0.3), (0.4, 0, 0), (0, -0.4, 0), n=2, rho=(0.6, 0.6, 0.6))
+    cam = camera((0.15, 0.15, 0.2), (1.4, 1.5, 0.8), res=(64, 64), lens=18.0)
+    s = b.scene(detectors=[cam])
+    pts = vertex_points(s)
+    runs = [bake(s, pts, Settings(use_importance=True, error_threshold=0.01, seed=seed)) for seed in range(8)]
+    caster = RayCaster(np.asarray(s.vertices, float), np.asarray(s.triangles))
+    seen = seen_points([cam], caster, pts.positions, pts.normals) & (np.abs(pts.positions[:, 2] - 0.99) > 1e-6)
+    means = [_vertex_means(x.lighting[seen], pts.positions[seen]) for x in runs]
+    spread = np.mean([np.sqrt(((a - b) ** 2).sum() / (a ** 2).sum()) / np.sqrt(2)
+                      for a, b in zip(means[0::2], means[1::2])])
+    noise = np.mean([x.report["estimate"]["noise"] for x in runs])
+    over_lamp = (np.abs(pts.positions - (1, 1, 1)) < 1e-9).all(axis=1)
+    value = runs[0].lighting.sum(axis=1)
+    print(f"noise part {noise:.5f}, spread seen {spread:.5f}; over the lamp {value[over_lamp].mean():.3g}, "
+          f"seen {value[seen].mean():.3g}, seen there {seen[over_lamp].any()}")
+    assert not seen[over_lamp].any() and value[over_lamp].mean() > 20 * value[seen].mean()
+    assert 1 / 7 < noise / spread < 1.0, (noise, spread)
