@@ -63,7 +63,6 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     assert noise < 0.8 * noise_corners, (noise, noise_corners)
 
 
-
 def test_noise_part_is_over_the_points_the_camera_sees():
     """A lamp 1 cm under the ceiling lights the ceiling right over it with its back (Cycles'
     emission is two-sided) 27x as brightly as the rest. That ceiling vertex is baked (its
@@ -86,8 +85,8 @@ def test_noise_part_is_over_the_points_the_camera_sees():
     caster = RayCaster(np.asarray(s.vertices, float), np.asarray(s.triangles))
     seen = seen_points([cam], caster, pts.positions, pts.normals) & (np.abs(pts.positions[:, 2] - 0.99) > 1e-6)
     means = [_vertex_means(x.lighting[seen], pts.positions[seen]) for x in runs]
-    spread = np.mean([np.sqrt(((a - b) ** 2).sum() / (a ** 2).sum()) / np.sqrt(2)
-                      for a, b in zip(means[0::2], means[1::2])])
+    spread = np.mean([np.sqrt(((one - other) ** 2).sum() / (one ** 2).sum()) / np.sqrt(2)
+                      for one, other in zip(means[0::2], means[1::2])])
     noise = np.mean([x.report["estimate"]["noise"] for x in runs])
     over_lamp = (np.abs(pts.positions - (1, 1, 1)) < 1e-9).all(axis=1)
     value = runs[0].lighting.sum(axis=1)
