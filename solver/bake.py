@@ -81,12 +81,12 @@ class View:
     # ceiling baked 0.01 for Cycles' 19.5
     trapped: np.ndarray | None = None
 
-    def looks_at(self, positions, normals, root_side, caster) -> np.ndarray:
+    def looks_at(self, root_side, seen) -> np.ndarray:
         """(P,) bool: points on a side a camera ray hits or a trapped side (root_side: 2 root +
-        side, or -1), or themselves in a camera's view."""
+        side, or -1), or themselves in a camera's view (seen: seen_points of them)."""
         marked = self.sides if self.trapped is None else self.sides | self.trapped
         hit = np.where(root_side >= 0, marked[np.maximum(root_side, 0)], False)
-        return hit | seen_points(self.cameras, caster, positions, normals)
+        return hit | seen
 
 
 @dataclass
@@ -203,19 +203,6 @@ def _corner_shares(at, inverse, value, sel):
     mean = np.stack([np.bincount(at, weights=share * value[:, c], minlength=len(corners))
                      for c in range(value.shape[1])], 1)
     return share, float((mean[np.unique(at[sel])] ** 2).sum())
-
-
-def _seen(on_seen_side, view, caster, positions, normals):
-    """(P,) bool: the points on a seen face side that a camera sees themselves, the benchmarks'
-    in-view set; all of on_seen_side if it has none. A vertex hidden on a seen face (the ceiling
-    right over a lamp 1 cm under it) is baked, as the face's visible part interpolates it, but
-    would dominate a relative RMS over the face sides: in the two rooms it held 89 % of their
-    squared light and put the noise part at 0.04 %, where the gather's spread at the seen
-    vertices is 0.19 %."""
-    seen = on_seen_side.copy()
-    if view is not None and seen.any():
-        seen[seen] = seen_points(view.cameras, caster, positions[seen], normals[seen])
-    return seen if seen.any() else on_seen_side
 
 
 def _change_at_points(t, b, prev, direct, rho, patch, in_view):
@@ -874,9 +861,10 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
             # importance of the point's input-triangle side, not of its leaf: a leaf too small to
             # catch a camera ray (and lit by no reflection) has zero importance yet is in view
             psi_zero[on] = t.pull_sum(psi.max(axis=1))[2 * k[on] + side] <= 0
+    seen = None if view is None else seen_points(view.cameras, caster, pos, nrm)  # by the points themselves
     unseen = np.zeros(len(pos), dtype=bool)
     if view is not None and not view.gather_unseen:
-        unseen = ~view.looks_at(pos, nrm, np.where(on, 2 * k + side_of, -1), caster)
+        unseen = ~view.looks_at(np.where(on, 2 * k + side_of, -1), seen)
     gather = ~psi_zero & ~unseen
     # the position of each point: a vertex's corners there are averaged into its colour (POINT domain)
     at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
@@ -974,10 +962,17 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     emit_p = np.where((tri >= 0)[:, None], emit_all[safe_tri], 0.0)
     comb = emit_p + rho_p * lit
     if estimate is not None:
-        # the points the estimate is for: gathered, and seen by a camera (on a face side it sees)
+        # the points the estimate is for: gathered, on a face side a camera sees, and seen by it
+        # themselves (the benchmarks' in-view set; if none is, the face sides'). A vertex hidden on
+        # a seen face (the ceiling right over a lamp 1 cm under it) is baked, as the face's visible
+        # part interpolates it, but would dominate a relative RMS: in the two rooms it held 89 % of
+        # the squared light and put the noise part at 0.04 %, where the gather's spread at the seen
+        # vertices is 0.19 %
         sel = g[leaf_patch[g] >= 0]
         if estimate.get("in_view") is not None:
-            sel = sel[_seen(estimate["in_view"][2 * k[sel] + side_of[sel]], view, caster, pos[sel], nrm[sel])]
+            on_side = estimate["in_view"][2 * k[sel] + side_of[sel]]
+            both = on_side if seen is None else on_side & seen[sel]
+            sel = sel[both if both.any() else on_side]
         twice = pick(sel, rng)
         again = gathered_at_edges(twice, np.random.default_rng(rng.integers(2 ** 63))) if len(twice) else np.zeros((0, channels))
         share = energy = None
