@@ -16,7 +16,7 @@ from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
 from .closure import ROW_SHARE, close
-from .cluster import Clusters, build_clusters, patch_groups, trapped_group
+from .cluster import Clusters, build_clusters, faces_near, patch_groups, trapped_group
 from .budget import element_budget, link_budget
 from .linking import Relevance, initial_links, link_errors, new_elements, refine, split_plan
 from .report import RunReport
@@ -27,6 +27,7 @@ from .visibility import RayCaster
 MAX_REFLECTANCE = 0.999
 ELEMENT_LIGHT_SAMPLES = 16
 POINT_LIGHT_SAMPLES = 256
+MAX_SAMPLE_TIMES = 8  # most times the rays and light samples a point of merged corners takes
 MAX_ROUNDS = 12
 # The error threshold is a target for the error the run report estimates at the bake points
 # (estimate.py): a bake stops after the round whose change d at the bake points puts
@@ -818,6 +819,28 @@ def _trapped_by_emitters(h: Hierarchy, trapped: np.ndarray, emit: np.ndarray, pa
     return out
 
 
+def _plain_corners(first, key, pos_in, nrm_in, on, h, clusters, caster):
+    """(U,) for each bake point first (U,) of the corner key (position, normal, face direction)
+    the point it is gathered as: the corners of one vertex are one point where they would gather
+    the same light, with the same position and normal, all on kept faces and no surface off their
+    plane within corners.TOUCH of the scene diagonal (the corners sit 1e-5 of it apart, inside
+    their own faces). A vertex of a flat face is 3.4 corners on average on the Cornell box; at a
+    block's foot or a room's edge they stay apart."""
+    _, rep_of, group = np.unique(key[first, :6], axis=0, return_index=True, return_inverse=True)
+    group = group.reshape(-1)
+    size = np.bincount(group)
+    whole = np.bincount(group, weights=on, minlength=len(size)) == size
+    check = np.flatnonzero((size > 1) & whole)
+    rep = np.arange(len(first))
+    if len(check):
+        at = first[rep_of[check]]
+        near = faces_near(pos_in[at], nrm_in[at], h, clusters, corners.TOUCH * caster.diagonal, 1e-6 * caster.diagonal)
+        plain = np.zeros(len(size), dtype=bool)
+        plain[check[~near]] = True
+        rep = np.where(plain[group], rep_of[group], rep)
+    return rep
+
+
 def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, t, b, psi, direct, use_imp, clusters,
                  lights, env, caster, rng, channels, rep, report, view: View | None = None, estimate=None):
     """(combined, lighting) at the points; with estimate ({"solution": the solution part of the
@@ -866,6 +889,21 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     if view is not None and not view.gather_unseen:
         unseen = ~view.looks_at(np.where(on, 2 * k + side_of, -1), seen)
     gather = ~psi_zero & ~unseen
+    # the hierarchy's value where a point is not gathered
+    element_irr = np.zeros((len(pos), channels))
+    element_irr[on] = (t.solved_irradiance + direct[t.leaves].reshape(-1, channels))[leaf_patch[on]]
+    corners_in = np.ones(len(pos), dtype=np.int64)  # the bake points a point stands for
+    kept, merged = np.unique(_plain_corners(first, key, pos_in, nrm_in, on, h, clusters, caster), return_inverse=True)
+    if len(kept) < len(pos):
+        # a merged point is gathered if any of its corners would be, and otherwise takes their mean
+        gather = np.bincount(merged, weights=gather, minlength=len(kept)) > 0
+        psi_zero = np.bincount(merged, weights=~psi_zero, minlength=len(kept)) == 0
+        element_irr = np.stack([np.bincount(merged, weights=element_irr[:, c]) for c in range(channels)], 1) \
+            / np.bincount(merged)[:, None]
+        corners_in = np.bincount(merged)
+        first, inverse = first[kept], merged[inverse]
+        pos, nrm, tri, k, leaf_patch, side_of, on = (x[kept] for x in (pos, nrm, tri, k, leaf_patch, side_of, on))
+        seen = None if seen is None else seen[kept]
     # the position of each point: a vertex's corners there are averaged into its colour (POINT domain)
     at = np.unique(np.round(pos / caster.diagonal * 1e7).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1)
     if use_imp:
@@ -893,13 +931,20 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     axis = int(np.argmax(np.ptp(spread, axis=0))) if len(spread) else 0
     edges = np.quantile(spread[:, axis], np.arange(1, PARTS) / PARTS) if len(spread) else np.zeros(PARTS - 1)
 
-    def gathered(at, normals, gen, on_progress=None, touches=None):
-        """(len(at), C) irradiance at positions `at`: the hierarchy's light and the lights'."""
+    def gathered(at, normals, gen, on_progress=None, touches=None, stands_for=None):
+        """(len(at), C) irradiance at positions `at`: the hierarchy's light and the lights'. A point
+        that stands_for several merged corners casts that many times the shadow rays and light
+        samples, as the corners' own gathers would have (the traversal and its form factors, most
+        of a gather's time, are done once)."""
+        times = None if stands_for is None else np.minimum(stands_for, MAX_SAMPLE_TIMES)
         e = gather_irradiance(at, normals, h, b_node, caster, gen, rep, on_progress, clusters, touches, first_shot,
-                              np.searchsorted(edges, at[:, axis], side="right"))
+                              np.searchsorted(edges, at[:, axis], side="right"), times)
         if lights or env.max() > 0:
-            e += lightmod.direct_irradiance(at, normals, lights, env, caster, gen, POINT_LIGHT_SAMPLES,
-                                            rep)[:, :channels]
+            times = np.ones(len(at), dtype=np.int64) if times is None else times
+            for m in np.unique(times):
+                w = np.flatnonzero(times == m)
+                e[w] += lightmod.direct_irradiance(at[w], normals[w], lights, env, caster, gen, POINT_LIGHT_SAMPLES * m,
+                                                   rep)[:, :channels]
         return e
 
     def face_values(tri_ids):
@@ -909,7 +954,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         """gathered() at points ids, with points at concave edges solved with the faces they touch
         (solver.corners); count: add them to the report."""
         found = []
-        e = gathered(p[ids], nrm[ids], gen, on_progress, found)
+        e = gathered(p[ids], nrm[ids], gen, on_progress, found, corners_in[ids])
         touches = corners.Touch.join(found, channels)
         if len(touches.point) == 0:
             return e
@@ -949,8 +994,7 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         irr[g] = gathered_at_edges(g, rng, lambda f: rep.progress("gather", 0.7 + 0.25 * f), count=True)
     s = np.flatnonzero(~gather)
     if len(s):
-        h_leaf = t.solved_irradiance + direct[t.leaves].reshape(-1, channels)
-        irr[s] = h_leaf[leaf_patch[s]]
+        irr[s] = element_irr[s]
     irr = np.maximum(irr, 0.0)
 
     def rgb(x):

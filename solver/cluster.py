@@ -436,3 +436,41 @@ def sample_ends(h: Hierarchy, cl: Clusters, e: np.ndarray, s: np.ndarray, count:
     pts = sample_triangles(h.tri[tri_id][:, None].reshape(-1, 3, 3), 1, rng).reshape(n, m, 3)
     nrm = (h.normal[tri_id] * (1.0 - 2.0 * side)[:, None]).reshape(n, m, 3)
     return pts, nrm
+
+
+def faces_near(points: np.ndarray, normals: np.ndarray, h: Hierarchy, cl: Clusters, reach: float,
+               flat: float) -> np.ndarray:
+    """(P,) bool: an input triangle comes within reach of the point (P, 3) that does not lie in
+    its plane (normals (P, 3); a triangle lies in it when its corners are within flat of it).
+    The cluster tree's bounding spheres prune the search."""
+    p_id = np.repeat(np.arange(len(points)), len(cl.top))
+    end = np.tile(cl.top, len(points))
+    near = np.zeros(len(points), dtype=bool)
+    while len(p_id):
+        at_patch = end >= 0
+        q, tri = p_id[at_patch], h.tri[end[at_patch] // 2]
+        off_plane = np.abs(np.einsum("nkc,nc->nk", tri - points[q][:, None], normals[q])).max(axis=1) > flat
+        near[q[off_plane & (_point_triangle_distance(points[q], tri) < reach)]] = True
+        p_id, c = p_id[~at_patch], -1 - end[~at_patch]
+        gap = np.linalg.norm(cl.centre[c] - points[p_id], axis=1) - cl.radius[c]
+        keep = (gap < reach) & ~near[p_id]
+        p_id, c = np.repeat(p_id[keep], 2), c[keep]
+        end = np.stack([cl.child_a[c], cl.child_b[c]], 1).ravel()
+    return near
+
+
+def _point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(N,) distance from points (N, 3) to triangles (N, 3, 3)."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(b - a, c - a)
+    nn = np.einsum("nc,nc->n", n, n)
+    inside = nn > 0
+    for u, w in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("nc,nc->n", np.cross(w - u, p - u), n) >= 0
+    to_plane = np.abs(np.einsum("nc,nc->n", p - a, n)) / np.sqrt(np.maximum(nn, 1e-300))
+    to_edge = np.full(len(p), np.inf)
+    for u, w in ((a, b), (b, c), (c, a)):
+        e = w - u
+        s = np.clip(np.einsum("nc,nc->n", p - u, e) / np.maximum(np.einsum("nc,nc->n", e, e), 1e-300), 0.0, 1.0)
+        to_edge = np.minimum(to_edge, np.linalg.norm(p - (u + s[:, None] * e), axis=1))
+    return np.where(inside, to_plane, to_edge)

@@ -71,7 +71,8 @@ def _add_rows(out, rows, values, lo: int, n: int):
         out[lo:lo + n, c] += np.bincount(rows - lo, weights=values[:, c], minlength=n)
 
 
-def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, flux_table, caster, rng, out):
+def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, flux_table, caster, rng, out,
+                  times=None):
     """Descend the cluster tree for points idx: far clusters add their formula contribution
     to out; returns (point ids, root patch ids) of the input-triangle patches reached."""
     top = cl.top
@@ -106,10 +107,12 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
         if len(fi):
             # a far cluster is one source, estimated without its centre: member points drawn by
             # flux (area x radiosity), irradiance = total flux x mean of kernel x visibility
-            cf = c[fi]
+            # a point standing for several (times) draws as many sets of samples
+            own = fi if times is None else np.repeat(fi, times[p_id[fi]])
+            cf = c[own]
             x, nx, total = flux_table.sample(h, cl.lo[cf], cl.hi[cf], CLUSTER_RAYS, rng)
-            pr = np.repeat(p[fi], CLUSTER_RAYS, 0)
-            nr = np.repeat(n[fi], CLUSTER_RAYS, 0)
+            pr = np.repeat(p[own], CLUSTER_RAYS, 0)
+            nr = np.repeat(n[own], CLUSTER_RAYS, 0)
             x, nx = x.reshape(-1, 3), nx.reshape(-1, 3)
             d = x - pr
             d2 = np.maximum(np.einsum("nc,nc->n", d, d), 1e-300)
@@ -117,6 +120,9 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
                 / (np.pi * d2 * d2)
             ok = caster.visible(pr, x, nr, nx)
             e = total * (kern * ok).reshape(-1, CLUSTER_RAYS).mean(axis=1)
+            if times is not None:
+                e = np.bincount(np.searchsorted(fi, own), weights=e, minlength=len(fi)) / times[p_id[fi]]
+            cf = c[fi]
             bc = b_cluster[cf]
             colour = bc / np.maximum(bc.mean(axis=1, keepdims=True), 1e-300)
             _add_rows(out, p_id[fi], e[:, None] * colour, int(idx[0]), len(idx))
@@ -130,7 +136,7 @@ def _far_clusters(points, normals, idx, h: Hierarchy, cl: Clusters, b_cluster, f
 
 def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, reporter=None, on_progress=None,
                       clusters: Clusters | None = None, touches: list | None = None, first_shot=None,
-                      part_of: np.ndarray | None = None):
+                      part_of: np.ndarray | None = None, times: np.ndarray | None = None):
     """(P, C) irradiance at points (P,3) on the side of normals (P,3) from patch radiosity b_node
     (element patches 2N, then one row per cluster). With clusters, the traversal starts at the
     top of the cluster tree, so far-away groups of triangles cost one formula and a few rays.
@@ -144,7 +150,10 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
 
     The points are gathered in parts, each on one of caster.threads: part_of (P,) >= 0
     names each point's (the bake gives slabs of the scene, so a part's first-shot
-    values are mostly its own, in every gather); without it, all are one part."""
+    values are mostly its own, in every gather); without it, all are one part.
+
+    times (P,) >= 1: how many points each stands for (the merged corners of a vertex): its shadow
+    rays are that many times as many, as the points' own gathers would have cast."""
     n_pts = len(points)
     out = np.zeros((n_pts, b_node.shape[1]))
     bright = b_node[:2 * len(h)].max(axis=1) > 0  # per element patch
@@ -156,13 +165,14 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
     bounds = np.searchsorted(part_of[order], np.arange(n_parts + 1))
     parts = [k for k in range(n_parts) if bounds[k + 1] > bounds[k]]
     pts, nrm = points[order], normals[order]
+    times = None if times is None else np.asarray(times, dtype=np.int64)[order]
 
     def part(_, k, gen):
         found = [] if touches is not None else None
         shot = first_shot(k) if first_shot is not None else None
         for a in range(bounds[k], bounds[k + 1], POINT_BLOCK):
             _gather_block(np.arange(a, min(bounds[k + 1], a + POINT_BLOCK)), pts, nrm, h, b_node, bright, caster,
-                          gen, clusters, flux_table, found, shot, out, reporter)
+                          gen, clusters, flux_table, found, shot, out, reporter, times)
         return found
 
     done = map_chunks(part, parts, rng, caster.threads,
@@ -177,8 +187,24 @@ def gather_irradiance(points, normals, h: Hierarchy, b_node, caster, rng, report
     return result
 
 
+def _shadow_rays(caster, p, n, tri, side_n, rays, probes, per, rng):
+    """Shadow rays from points p (N, 3) (normals n) to triangles tri (N, 3, 3) (side normals
+    side_n): `rays` stratified random targets on each, per[i] times over (None: once), and one
+    to each probe (barycentric rows). Returns (random rays that passed (N,), random rays cast (N,),
+    probe rays that passed (N,))."""
+    own = np.arange(len(p)) if per is None else np.repeat(np.arange(len(p)), per)
+    targets = np.concatenate([sample_triangles(tri[own], rays, rng).reshape(-1, 3),
+                              np.einsum("qk,nkc->nqc", probes, tri).reshape(-1, 3)])
+    by = np.concatenate([np.repeat(own, rays), np.repeat(np.arange(len(p)), len(probes))])
+    ok = caster.visible(p[by], targets, n[by], side_n[by]).astype(np.float64)
+    n_random = len(own) * rays
+    hit = np.bincount(by[:n_random], weights=ok[:n_random], minlength=len(p))
+    cast = np.bincount(by[:n_random], minlength=len(p)).astype(np.float64)
+    return hit, cast, np.bincount(by[n_random:], weights=ok[n_random:], minlength=len(p))
+
+
 def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rng, clusters, flux_table, touches,
-                  first_shot, out, reporter=None):
+                  first_shot, out, reporter=None, times=None):
     """gather_irradiance for the points idx (a contiguous run), added to out[idx]; checks for
     cancellation at every level of the traversal (a block of points near clutter takes ~0.3 s)."""
     a = int(idx[0])
@@ -191,7 +217,7 @@ def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rn
         want = np.full(len(e_id), -1)
     else:
         p_id, patch = _far_clusters(points, normals, idx, h, clusters, b_node[2 * len(h):], flux_table, caster,
-                                    rng, out)
+                                    rng, out, times)
         e_id, want = patch // 2, patch % 2
     tri = h.tri[e_id]
     depth = np.zeros(len(e_id), dtype=np.int8)
@@ -232,6 +258,7 @@ def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rn
         small = contrib < SMALL * total[p_id - a]
         vis = np.ones(len(p_id))
         mixed = np.zeros(len(p_id), dtype=bool)
+        per = None if times is None else times[p_id]
         for ti, rays, probes in ((np.flatnonzero(test & ~small), RAYS, CORNER_BARY),
                                  (np.flatnonzero(test & small), 1, CORNER_BARY[:0])):
             if len(ti) == 0:
@@ -239,26 +266,21 @@ def _gather_block(idx, points, normals, h: Hierarchy, b_node, bright, caster, rn
             side_n = h.normal[e_id[ti]] * (1.0 - 2.0 * side[ti])[:, None]  # the source's side facing p
             # stratified random targets estimate the visible share; rays to points near the
             # corners find shadow edges that the random ones happen to miss
-            targets = np.concatenate([sample_triangles(tri[ti], rays, rng),
-                                      np.einsum("qk,nkc->nqc", probes, tri[ti])], axis=1)
-            m = targets.shape[1]
-            ok = caster.visible(np.repeat(p[ti], m, 0), targets.reshape(-1, 3), np.repeat(n[ti], m, 0),
-                                np.repeat(side_n, m, 0)).reshape(-1, m)
-            vis[ti] = ok[:, :rays].mean(axis=1)
-            mixed[ti] = ok.any(axis=1) & ~ok.all(axis=1)
+            hit, cast, hit_probes = _shadow_rays(caster, p[ti], n[ti], tri[ti], side_n, rays, probes,
+                                                 None if per is None else per[ti], rng)
+            vis[ti] = hit / cast
+            mixed[ti] = (hit + hit_probes > 0) & (hit + hit_probes < cast + len(probes))
         # a bright source whose few rays all agree is checked again with more: a lamp a block
         # partly hides from a point on the floor beside it passed all 7 rays at about 1 seed in
         # 15, and the point came out 35 % bright
         again = np.flatnonzero(test & ~small & ~mixed & (contrib > BRIGHT * total[p_id - a]))
         if len(again):
             side_n = h.normal[e_id[again]] * (1.0 - 2.0 * side[again])[:, None]
-            targets = sample_triangles(tri[again], BRIGHT_RAYS, rng)
-            ok = caster.visible(np.repeat(p[again], BRIGHT_RAYS, 0), targets.reshape(-1, 3),
-                                np.repeat(n[again], BRIGHT_RAYS, 0), np.repeat(side_n, BRIGHT_RAYS, 0))
-            ok = ok.reshape(-1, BRIGHT_RAYS)
+            hit, cast, _ = _shadow_rays(caster, p[again], n[again], tri[again], side_n, BRIGHT_RAYS, CORNER_BARY[:0],
+                                        None if per is None else per[again], rng)
             seen = vis[again] > 0  # all of the first rays passed (else all failed)
-            mixed[again] = np.where(seen, ~ok.all(axis=1), ok.any(axis=1))
-            vis[again] = (vis[again] * RAYS + ok.sum(axis=1)) / (RAYS + BRIGHT_RAYS)
+            mixed[again] = np.where(seen, hit < cast, hit > 0)
+            vis[again] = (vis[again] * (cast / BRIGHT_RAYS * RAYS) + hit) / (cast / BRIGHT_RAYS * (RAYS + BRIGHT_RAYS))
         partial = test & ~small & mixed
         open_virtual = partial & ~real_kids & (depth < MAX_VIRTUAL_DEPTH)
         open_virtual |= test & near & ~real_kids & (depth < 1)

@@ -32,10 +32,10 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
     / sqrt(2)); the hierarchy's own sampling (link visibility, escape rays) adds about as much
     again, which it does not see: measured 2026-12-13, per corner, noise part 0.16 % against a
     spread of 0.36 % (4 seed pairs: 0.34-0.38 %). Bar: between 1/4 and 1 of the spread, so it is
-    neither absent nor more than the whole; the same for the means at the vertices (six corners
-    of a grid's inner vertex gather with random numbers of their own), which is the noise part
-    the estimate uses, and which is below the corners' (2026-12-24: 0.05 % against 0.17 %; the
-    spreads 0.15 % and 0.37 %)."""
+    neither absent nor more than the whole; the same for the means at the vertices, which is the
+    noise part the estimate uses. Since the corners of a vertex in a flat face are gathered as
+    one point (2026-12-24, test_plain_corners.py), the floor's vertices are one point each here,
+    so the means' noise is the points'."""
     s = floor_under_lamp(False)
     pts = vertex_points(s)
     r = bake(s, pts, Settings(use_importance=False, error_threshold=0.01))
@@ -60,7 +60,7 @@ def test_noise_part_is_zero_without_shadows_and_the_gathers_share_of_the_spread_
           f"per vertex {noise:.4f} (spread {at_vertices:.4f})")
     assert 0.25 < noise_corners / at_corners < 1.0, (noise_corners, at_corners)
     assert 0.25 < noise / at_vertices < 1.0, (noise, at_vertices)
-    assert noise < 0.8 * noise_corners, (noise, noise_corners)
+    assert np.isclose(noise, noise_corners, rtol=1e-9), (noise, noise_corners)
 
 
 def test_noise_part_is_over_the_points_the_camera_sees():
