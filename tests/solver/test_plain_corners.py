@@ -7,6 +7,8 @@ and its form factors, most of a gather's time, are done once. Where another surf
 (a block's foot, a room's edge) the corners stay apart, as Cycles bakes them."""
 import numpy as np
 
+from scenes import Builder, vertex_points
+from solver import Settings, bake
 from solver.cluster import build_clusters, faces_near
 from solver.gather import gather_irradiance
 from solver.hierarchy import Hierarchy
@@ -63,3 +65,29 @@ def test_a_point_standing_for_several_casts_their_rays():
     assert once.std() > 0, "the point must be in the penumbra"
     assert abs(four.mean() / once.mean() - 1) < 0.05
     assert 0.3 < four.std() / once.std() < 0.7  # 1/2 for four times the rays
+
+
+def test_corners_beside_a_block_and_under_it_stay_apart():
+    """A room's floor (8 x 8 cells of 0.25 m) with a block standing on four of them: at a vertex
+    on the block's foot the floor's corners under the block and beside it bake apart; in the
+    open floor the corners of a vertex are one point and bake alike."""
+    b = Builder()
+    b.box((0, 0, 0), (2, 2, 2), n=8, rho=(0.5, 0.5, 0.5))
+    b.grid((0.75, 1.25, 1.99), (0.5, 0, 0), (0, -0.5, 0), rho=(0, 0, 0), emit=(20.0, 20.0, 20.0))
+    b.box((0.5, 0.5, 0), (1.0, 1.0, 0.5), rho=(0.5, 0.5, 0.5), inward=False)
+    s = b.scene()
+    pts = vertex_points(s)
+    r = bake(s, pts, Settings(use_importance=False, error_threshold=0.04))
+    pos, nrm, light = np.asarray(pts.positions), np.asarray(pts.normals), r.lighting.mean(axis=1)
+    floor = (np.abs(pos[:, 2]) < 1e-9) & (nrm[:, 2] > 0.5)
+
+    def corners_at(x, y):
+        at = np.flatnonzero(floor & (np.linalg.norm(pos[:, :2] - [x, y], axis=1) < 1e-9))
+        assert len(at) >= 2, (x, y)
+        return light[at]
+
+    foot = corners_at(0.5, 0.75)
+    assert foot.max() > 2 * foot.min() + 1e-6, foot  # under the block it is dark
+    for x, y in ((1.5, 1.5), (0.25, 1.75), (1.75, 0.25), (1.25, 0.5)):
+        c = corners_at(x, y)
+        assert c.max() > 0 and np.ptp(c) == 0.0, (x, y, c)
