@@ -894,6 +894,8 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
     element_irr[on] = (t.solved_irradiance + direct[t.leaves].reshape(-1, channels))[leaf_patch[on]]
     corners_in = np.ones(len(pos), dtype=np.int64)  # the bake points a point stands for
     kept, merged = np.unique(_plain_corners(first, key, pos_in, nrm_in, on, h, clusters, caster), return_inverse=True)
+    report.gather_points["bake_points"] += len(pos)
+    report.gather_points["merged_points"] += len(kept)
     if len(kept) < len(pos):
         # a merged point is gathered if any of its corners would be, and otherwise takes their mean
         gather = np.bincount(merged, weights=gather, minlength=len(kept)) > 0

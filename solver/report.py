@@ -21,6 +21,9 @@ class RunReport:
         self.contact_cuts = {"triangles": 0, "pieces": 0, "coincident": 0}
         # bake points at concave edges solved with a partner on each face they touch (solver/corners.py)
         self.edge_points = {"points": 0, "partners": 0, "reused": 0}
+        # the final gather's points: bake points with distinct position, normal and face, and the
+        # points they are gathered as (a vertex's corners in a flat face are one, solver/bake.py)
+        self.gather_points = {"bake_points": 0, "merged_points": 0}
         self.link_budget = {"max_links": 0, "max_elements": 0, "first_links": 0, "first_links_capped": False}
         self.estimate = None  # the final estimate at the bake points (solver.estimate)
 
@@ -72,6 +75,7 @@ class RunReport:
                                   "relative_difference": abs(rb - ep) / max(abs(rb), 1e-300)},
             "contact_cuts": self.contact_cuts,
             "edge_points": self.edge_points,
+            "gather_points": self.gather_points,
             "link_budget": self.link_budget,
             "estimate": self.estimate,
             "skipped": self.skipped,

@@ -78,6 +78,8 @@ def test_corners_beside_a_block_and_under_it_stay_apart():
     s = b.scene()
     pts = vertex_points(s)
     r = bake(s, pts, Settings(use_importance=False, error_threshold=0.04))
+    merged = r.report["gather_points"]
+    assert 0 < merged["merged_points"] < merged["bake_points"], merged
     pos, nrm, light = np.asarray(pts.positions), np.asarray(pts.normals), r.lighting.mean(axis=1)
     floor = (np.abs(pos[:, 2]) < 1e-9) & (nrm[:, 2] > 0.5)
 
