@@ -181,3 +181,112 @@ def regular_polygon(centre, axis_u, axis_v, radius_u, radius_v, sides=48):
     # area of a regular n-gon inscribed in the unit circle is n/2 sin(2 pi / n)
     grow = np.sqrt(np.pi / (sides / 2 * np.sin(2 * np.pi / sides)))
     return (centre + grow * (np.cos(ang)[:, None] * radius_u * axis_u + np.sin(ang)[:, None] * radius_v * axis_v))
+
+
+# Gauss-Legendre rule per piece of the outer edge in triangle_pair, and the pieces: around
+# each place where the other edge comes close (its ends' and the lines' nearest points) the
+# outer edge is cut at geometric distances from that distance up to the edges' length
+# (5 cuts a side and 5 points: form factors within 3e-7 of a 16-cut, 12-point rule, at gaps of
+# 1e-4 to 4 of the triangles' size; 4 points: 2.4e-6)
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(5)
+_GRADES = 5
+_NEAR = 0.5  # edges nearer than this share of their lengths get the graded cuts ...
+_PLAIN_PIECES = 3  # ... the rest even pieces
+_EDGE_CHUNK = 4096
+
+
+def triangle_pair(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """(N,) unoccluded throughput A_a F_ab (m^2) between triangles ta, tb (N, 3, 3), each wholly
+    in front of the other (the caller checks): Sparrow's double contour integral,
+
+        A_a F_ab = 1/(2 pi) | sum_ij (e_i . e_j) int_ei int_ej ln r dt ds |,
+
+    over the 3 x 3 edge pairs, the inner integral in closed form and the outer by a Gauss rule
+    graded towards where the edges come close. Unlike point quadrature over a, its accuracy
+    does not depend on a's size against the gap between them (a lamp 1 cm under a ceiling):
+    within 3e-7 of the form factor for gaps of 1e-4 to 4 sizes. (Edges in contact, where two
+    walls meet, are outside that: perpendicular squares sharing an edge come out 5e-5 high.)"""
+    nxt = [1, 2, 0]
+    pa, da = ta, ta[:, nxt] - ta  # (N, 3, 3): edge starts and vectors
+    pb, db = tb, tb[:, nxt] - tb
+    p0 = np.repeat(pa, 3, axis=1).reshape(-1, 3)  # edge pairs (i, j) in row-major order
+    d0 = np.repeat(da, 3, axis=1).reshape(-1, 3)
+    q0 = np.tile(pb, (1, 3, 1)).reshape(-1, 3)
+    e0 = np.tile(db, (1, 3, 1)).reshape(-1, 3)
+    total = np.zeros(len(p0))
+    for lo in range(0, len(p0), _EDGE_CHUNK):
+        s = slice(lo, lo + _EDGE_CHUNK)
+        total[s] = _edge_pair(p0[s], d0[s], q0[s], e0[s])
+    return np.abs(total.reshape(-1, 9).sum(axis=1)) / (2 * np.pi)
+
+
+def _edge_pair(p0, dp, q0, dq):
+    """(M,) (e_p . e_q) int int ln r over edges p0 + s dp, q0 + t dq (s, t in [0, 1])."""
+    lp = np.linalg.norm(dp, axis=1)
+    lq = np.linalg.norm(dq, axis=1)
+    up = dp / np.maximum(lp, 1e-300)[:, None]
+    uq = dq / np.maximum(lq, 1e-300)[:, None]
+    cos = np.einsum("mc,mc->m", up, uq)
+    out = np.zeros(len(p0))
+    live = np.flatnonzero((np.abs(cos) > 1e-12) & (lp > 0) & (lq > 0))
+    if not len(live):
+        return out
+    p0, up, lp, q0, uq, lq = p0[live], up[live], lp[live], q0[live], uq[live], lq[live]
+    # where along p the other edge comes close: its two ends' feet and the lines' nearest point
+    q1 = q0 + uq * lq[:, None]
+    at, near = [], []
+    for q in (q0, q1):
+        s = np.einsum("mc,mc->m", q - p0, up)
+        at.append(s)
+        near.append(np.linalg.norm(q - p0 - s[:, None] * up, axis=1))
+    w = q0 - p0
+    c = np.einsum("mc,mc->m", up, uq)
+    det = 1.0 - c * c
+    skew = det > 1e-12
+    s_line = np.where(skew, (np.einsum("mc,mc->m", w, up) - c * np.einsum("mc,mc->m", w, uq))
+                      / np.where(skew, det, 1.0), at[0])
+    t_line = np.clip(np.einsum("mc,mc->m", p0 + s_line[:, None] * up - q0, uq), 0.0, lq)
+    at.append(s_line)
+    near.append(np.linalg.norm(p0 + s_line[:, None] * up - (q0 + t_line[:, None] * uq), axis=1))
+    span = lp + lq
+    d_min = np.minimum.reduce(near)
+    graded = np.flatnonzero(d_min < _NEAR * span)
+    plain = np.flatnonzero(d_min >= _NEAR * span)
+    out_live = np.zeros(len(live))
+    if len(plain):  # edges apart by more than a share of their length: even pieces
+        cuts = lp[plain, None] * np.linspace(0.0, 1.0, _PLAIN_PIECES + 1)
+        out_live[plain] = _outer(cuts, p0[plain], up[plain], q0[plain], uq[plain], lq[plain], c[plain])
+    if len(graded):
+        g = graded
+        cuts = [np.zeros(len(g)), lp[g]]
+        for s, d in zip(at, near):
+            s, d = s[g], np.maximum(d[g], 1e-9 * span[g])
+            step = np.maximum(span[g] / d, 1.0) ** (1.0 / (_GRADES - 1))
+            for m in range(_GRADES):
+                off = d * step ** m
+                cuts += [s - off, s + off]
+            cuts.append(s)
+        cuts = np.sort(np.clip(np.stack(cuts, 1), 0.0, lp[g, None]), axis=1)  # (M, pieces + 1)
+        out_live[g] = _outer(cuts, p0[g], up[g], q0[g], uq[g], lq[g], c[g])
+    out[live] = cos[live] * out_live
+    return out
+
+
+def _outer(cuts, p0, up, q0, uq, lq, c):
+    """(M,) int over s (the Gauss rule on the pieces between cuts (M, K)) of the inner integral
+    int_0^lq ln |x(s) - (q0 + t uq)| dt, x(s) = p0 + s up, in closed form."""
+    half = 0.5 * np.diff(cuts, axis=1)
+    mid = 0.5 * (cuts[:, 1:] + cuts[:, :-1])
+    s = (mid[:, :, None] + half[:, :, None] * _GAUSS_X).reshape(len(p0), -1)  # (M, Q)
+    wts = (half[:, :, None] * _GAUSS_W).reshape(len(p0), -1)
+    # the inner integral in closed form: int_0^lq ln |x - (q0 + t uq)| dt for x = p0 + s up
+    t0 = np.einsum("mc,mc->m", p0 - q0, uq)[:, None] + s * c[:, None]  # foot of x along q
+    wx = (p0 - q0)[:, None, :] + s[:, :, None] * up[:, None, :]
+    h2 = np.maximum(np.einsum("mqc,mqc->mq", wx, wx) - t0 * t0, 0.0)
+    h = np.sqrt(h2)
+
+    def antiderivative(u):  # of ln sqrt(u^2 + h^2) in u
+        return 0.5 * u * np.log(np.maximum(u * u + h2, 1e-300)) - u + h * np.arctan2(u, h)
+
+    inner = antiderivative(lq[:, None] - t0) - antiderivative(-t0)
+    return (wts * inner).sum(axis=1)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .cluster import VIS_RAYS as CLUSTER_RAYS
 from .cluster import Clusters, approximate, end_size, sample_ends, second_order_throughput
-from .formfactor import point_polygon
+from .formfactor import point_polygon, triangle_pair
 from .hierarchy import QUAD_BARY, Hierarchy, children_of, sample_triangles
 from .parallel import map_chunks, spans
 
@@ -24,8 +24,9 @@ MORE_RAYS = 12  # ... get this many more shadow rays
 PRETEST_STRATA = np.array([1, 5, 10, 14])  # of the CLUSTER_RAYS strata: cast first for first links
 _PRETEST_REST = np.setdiff1d(np.arange(CLUSTER_RAYS), PRETEST_STRATA)
 FAR = 0.25  # size / distance below which a link uses the 1-point rule
-GAP_COS = 0.95  # close pairs this parallel, a 4-32 gaps wide, get 64 or 256 points over a ...
-GAP_LEVELS = 4  # ... (4^GAP_LEVELS at most: a spacing of 1-4 gaps)
+GAP_COS = 0.95  # close pairs this parallel, at least 4 gaps wide, get the exact rule, or 64 or 256 points ...
+GAP_LEVELS = 4  # ... (4^GAP_LEVELS at most: a spacing of 1-4 gaps) where the exact rule does not hold
+EXACT_ERROR = 1e-6  # form factor error of formfactor.triangle_pair (measured: 3e-7 at most)
 MAX_DEPTH = 6  # levels below an input triangle (edges 1/64 of its own)
 MIN_RELATIVE_AREA = 1e-7  # elements below this share of the scene's area are not split
 @dataclass
@@ -130,7 +131,7 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
             f16 = kernel(nc, x16).mean(axis=1)
             dg0[nc] = np.maximum(dg0[nc], h.area[a[nc]] * np.abs(f16 - f_mean[nc]))
             f_mean[nc] = f16
-            _thin_gaps(h, a, nc, na, nb, ca, cb, kernel, f16, f_mean, dg0)
+            _thin_gaps(h, a, b, nc, sa, sb, kernel, f16, f_mean, dg0)
     g0 = h.area[a] * f_mean
     vis = np.ones(n)
     test = np.flatnonzero(g0 > 0)
@@ -173,24 +174,34 @@ def _evaluate_elements(h: Hierarchy, i, j, si, sj, caster, rng):
     return Links(i[keep], j[keep], si_out[keep], sj_out[keep], G[keep], dG[keep], unsure[keep])
 
 
-def _thin_gaps(h: Hierarchy, a, nc, na, nb, ca, cb, kernel, f16, f_mean, dg0):
-    """Close pairs across a thin gap (nearly parallel, a 4-32 gaps wide: a lamp 1 cm under a
-    ceiling) get 64 or 256 points over a, 1-4 gaps apart; f_mean and dg0 (indexed by pair) are
-    updated in place. The kernel steps from ~1 to ~0 across about a gap, so 16 points over an a
-    several gaps wide gave the lamp's back 0.36-1.4 of its form factors, and the white room
-    (rho 0.97) baked 2 % dark."""
-    gap = np.abs(np.einsum("nc,nc->n", ca[nc] - cb[nc], nb[nc]))
+def _thin_gaps(h: Hierarchy, a, b, nc, sa, sb, kernel, f16, f_mean, dg0):
+    """Close pairs across a thin gap (nearly parallel, a at least 4 gaps wide: a lamp 1 cm under a
+    ceiling); f_mean and dg0 (indexed by pair) are updated in place. The kernel steps from ~1 to
+    ~0 across about a gap, so 16 points over an a several gaps wide gave the lamp's back 0.36-1.4
+    of its form factors, and the white room (rho 0.97) baked 2 % dark. Pairs each wholly in front
+    of the other get the exact unoccluded throughput (formfactor.triangle_pair); the rest 64 or
+    256 points over a, 1-4 gaps apart, where a is at most 32 gaps wide."""
+    na, nb, ca, cb = h.normal[a[nc]], h.normal[b[nc]], h.centroid[a[nc]], h.centroid[b[nc]]
+    gap = np.abs(np.einsum("nc,nc->n", ca - cb, nb))
     size = h.size[a[nc]]
     levels = np.ceil(np.log2(size / np.maximum(gap, 1e-300)))
+    thin = (np.abs(np.einsum("nc,nc->n", na, nb)) > GAP_COS) & (levels >= 2)
+    ta, tb = h.tri[a[nc]], h.tri[b[nc]]
+    tol = 1e-9 * np.maximum(size, h.size[b[nc]])[:, None]
+    front = ((np.einsum("nkc,nc->nk", tb - ca[:, None], na) * sa[nc, None] > tol).all(axis=1)
+             & (np.einsum("nkc,nc->nk", ta - cb[:, None], nb) * sb[nc, None] > tol).all(axis=1))
+    exact = np.flatnonzero(thin & front)
+    if len(exact):
+        f_mean[nc[exact]] = triangle_pair(ta[exact], tb[exact]) / h.area[a[nc[exact]]]
+        dg0[nc[exact]] = EXACT_ERROR * h.area[a[nc[exact]]]
     # (gaps finer than the densest rule can step across keep the 16 points: the Cornell box's
     # lamp 0.1 mm under its ceiling doubled the linking's time for nothing)
-    thin = (np.abs(np.einsum("nc,nc->n", na[nc], nb[nc])) > GAP_COS) & (levels >= 2) & (levels <= GAP_LEVELS + 1)
-    levels = np.minimum(levels, GAP_LEVELS)
+    levels = np.where(thin & ~front & (levels <= GAP_LEVELS + 1), np.minimum(levels, GAP_LEVELS), 0)
     for lv in range(3, GAP_LEVELS + 1):
-        sel = np.flatnonzero(thin & (levels == lv))
+        sel = np.flatnonzero(levels == lv)
         if not len(sel):
             continue
-        tri = h.tri[a[nc[sel]]]
+        tri = ta[sel]
         for _ in range(lv - 1):
             tri = children_of(tri).reshape(-1, 3, 3)
         f = kernel(nc[sel], np.einsum("qk,nkc->nqc", QUAD_BARY, tri).reshape(len(sel), -1, 3)).mean(axis=1)

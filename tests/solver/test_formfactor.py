@@ -5,8 +5,8 @@ import pytest
 
 import solver.cluster as cluster
 from scenes import Builder
-from solver.formfactor import point_polygon, regular_polygon
-from solver.hierarchy import Hierarchy
+from solver.formfactor import point_polygon, regular_polygon, triangle_pair
+from solver.hierarchy import Hierarchy, children_of
 from solver.linking import initial_links
 from solver.solve import Transport
 from solver.visibility import RayCaster
@@ -29,6 +29,52 @@ def test_parallel_unit_squares(gap, expected):
 def test_perpendicular_squares_sharing_an_edge():
     src = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], float)
     assert abs(area_average(src) - 0.200044) < 1e-3
+
+
+def opposed_rectangles(a, b, c):
+    """Form factor between directly opposed a x b rectangles c apart (Hottel's closed form)."""
+    x, y = a / c, b / c
+    return 2 / (np.pi * x * y) * (np.log(np.sqrt((1 + x * x) * (1 + y * y) / (1 + x * x + y * y)))
+                                  + x * np.sqrt(1 + y * y) * np.arctan(x / np.sqrt(1 + y * y))
+                                  + y * np.sqrt(1 + x * x) * np.arctan(y / np.sqrt(1 + x * x))
+                                  - x * np.arctan(x) - y * np.arctan(y))
+
+
+def rectangle_triangles(x0, y0, a, b, z):
+    v = np.array([[x0, y0, z], [x0 + a, y0, z], [x0 + a, y0 + b, z], [x0, y0 + b, z]], float)
+    return np.array([[v[0], v[1], v[2]], [v[0], v[2], v[3]]])
+
+
+def pair_sum(ta, tb):
+    """Throughput between triangle sets, summed over all pairs."""
+    i, j = np.meshgrid(np.arange(len(ta)), np.arange(len(tb)), indexing="ij")
+    return triangle_pair(ta[i.ravel()], tb[j.ravel()]).sum()
+
+
+@pytest.mark.parametrize("gap", [1e-4, 1e-3, 0.01, 0.1, 1.0, 10.0])
+def test_triangle_pair_opposed_rectangles(gap):
+    # exact however thin the gap: a lamp 1 cm under a ceiling is 50 gaps wide
+    ta = rectangle_triangles(0, 0, 1.0, 0.5, 0.0)
+    tb = rectangle_triangles(0, 0, 1.0, 0.5, gap)[:, ::-1]
+    assert pair_sum(ta, tb) / 0.5 == pytest.approx(opposed_rectangles(1.0, 0.5, gap), rel=1e-6, abs=1e-9)
+
+
+def test_triangle_pair_thin_gap_offset_triangles():
+    # offset triangles 1 cm apart, against point quadrature fine enough to resolve the gap
+    # (4^7 sub-triangles of 0.4 cm), and reciprocal
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        ta = np.array([[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0]]) + rng.normal(0, 0.05, (3, 3)) * [1, 1, 0]
+        tb = np.array([[0.2, -0.1, 0.01], [0.9, 0.1, 0.01], [0.1, 0.6, 0.01]]) + rng.normal(0, 0.05, (3, 3)) * [1, 1, 0]
+        sub = ta[None]
+        for _ in range(7):
+            sub = children_of(sub).reshape(-1, 3, 3)
+        x = sub.mean(axis=1)
+        area = 0.5 * np.linalg.norm(np.cross(ta[1] - ta[0], ta[2] - ta[0]))
+        quadrature = point_polygon(x, np.tile([0, 0, 1.0], (len(x), 1)), np.broadcast_to(tb, (len(x), 3, 3))).mean()
+        g = triangle_pair(ta[None], tb[None])[0]
+        assert g / area == pytest.approx(quadrature, abs=2e-5)
+        assert triangle_pair(tb[None], ta[None])[0] == pytest.approx(g, rel=1e-7)
 
 
 @pytest.mark.parametrize("radius,height", [(0.5, 1.0), (2.0, 0.3), (0.1, 5.0)])
