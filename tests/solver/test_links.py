@@ -4,8 +4,8 @@ A lamp 1 cm under a ceiling: the lamp's back and the ceiling over it exchange ~9
 light, and what leaves the gap passes through a 1 cm slit. The room's level in a stiff scene
 follows both (tests/benchmarks/stiff_level.py)."""
 import numpy as np
+import pytest
 
-from solver.formfactor import point_polygon
 from solver.hierarchy import Hierarchy
 from solver.linking import _evaluate_elements
 from solver.visibility import RayCaster
@@ -27,22 +27,27 @@ def links(tris, i, j, seed=0):
     return h, _evaluate_elements(h, np.asarray(i), np.asarray(j), z, z, caster, np.random.default_rng(seed))
 
 
-def test_thin_gap_exchange_matches_the_parallel_squares():
-    """The lamp's back and the ceiling over it (two triangles each, 1 cm apart): the summed
-    throughput against the area integral of the contour formula over a 400 x 400 grid (exact to
-    ~1e-4 here). Bar 2 %: measured +0.5 %; the 16 points over triangles 28 gaps wide were 4.7 %
-    off, and such rows took the white room 2 % dark."""
-    lamp_up = quad(LAMP, Z_CEILING - GAP)  # normal +z: the lamp's back faces the ceiling
-    ceiling_down = quad(LAMP[::-1], Z_CEILING)  # normal -z
+def opposed_squares(side, gap):
+    """Form factor between directly opposed squares (Hottel's closed form for rectangles)."""
+    x = side / gap
+    return 2 / (np.pi * x * x) * (np.log((1 + x * x) / np.sqrt(1 + 2 * x * x))
+                                  + 2 * x * np.sqrt(1 + x * x) * np.arctan(x / np.sqrt(1 + x * x)) - 2 * x * np.arctan(x))
+
+
+@pytest.mark.parametrize("side", [0.2, 0.5, 1.3])
+def test_thin_gap_exchange_matches_the_parallel_squares(side):
+    """A lamp's back and the ceiling over it (two triangles each, 1 cm apart; 20-130 gaps wide):
+    the summed throughput against the closed form. Bar 1e-5: these pairs get the exact double
+    contour integral (measured 1e-10, 3e-11, 3e-8). The 16 points over triangles 28 gaps wide
+    were 4.7 % off (the white room baked 2 % dark); the capped dense rule after them was +0.53 %
+    at 20 gaps, and 16 points again from 64 gaps: +3.1 % at 50 gaps (the two rooms' 0.5 m lamps,
+    which baked 1.6 % dark at a loose threshold), +1.4 % at 130."""
+    lamp = np.array([[0, 0], [side, 0], [side, side], [0, side]]) + 1.4
+    lamp_up = quad(lamp, Z_CEILING - GAP)  # normal +z: the lamp's back faces the ceiling
+    ceiling_down = quad(lamp[::-1], Z_CEILING)  # normal -z
     h, ln = links(lamp_up + ceiling_down, [0, 0, 1, 1], [2, 3, 2, 3])
-    n = 400
-    u = (np.arange(n) + 0.5) / n * 0.2
-    x, y = np.meshgrid(1.4 + u, 1.4 + u)
-    pts = np.stack([x.ravel(), y.ravel(), np.full(x.size, Z_CEILING - GAP)], 1)
-    poly = np.array([[1.4, 1.4, Z_CEILING], [1.6, 1.4, Z_CEILING], [1.6, 1.6, Z_CEILING], [1.4, 1.6, Z_CEILING]])
-    up = np.tile([0, 0, 1.0], (len(pts), 1))
-    exact = 0.04 * point_polygon(pts, up, np.broadcast_to(poly, (len(pts), 4, 3))).mean()
-    assert abs(ln.G.sum() / exact - 1) < 0.02, (ln.G.sum(), exact)
+    exact = side * side * opposed_squares(side, GAP)
+    assert abs(ln.G.sum() / exact - 1) < 1e-5, (ln.G.sum(), exact)
 
 
 def test_slit_transfer_is_weighted_by_the_kernel():
