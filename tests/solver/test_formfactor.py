@@ -156,3 +156,25 @@ def test_closure_rescales_the_unsure_part_and_leaves_the_rest():
     assert np.abs(t.apply(np.ones(t.n))[inner] / t.area_leaf[inner] - 1).max() < 1e-6
     assert np.abs(d[inner] - 1).max() < 1e-6
     assert np.abs(u[inner] ** 2 - (1 / 1.05 - 0.5) / 0.5).max() < 0.05
+
+
+def test_triangle_pair_invariants_on_random_facing_pairs():
+    # reciprocal, scale-free (G ~ s^2), at most either area, and the differential limit far away
+    rng = np.random.default_rng(11)
+    n = 200
+    ta = rng.random((n, 3, 3)) * [1, 1, 0]
+    tb = rng.random((n, 3, 3)) * [1, 1, 0] + [0, 0, 1]
+    tb[:, :, 2] = (10 ** rng.uniform(-3, 0.5, n))[:, None]
+    area_a = 0.5 * np.linalg.norm(np.cross(ta[:, 1] - ta[:, 0], ta[:, 2] - ta[:, 0]), axis=1)
+    area_b = 0.5 * np.linalg.norm(np.cross(tb[:, 1] - tb[:, 0], tb[:, 2] - tb[:, 0]), axis=1)
+    g = triangle_pair(ta, tb)
+    # (each within 3e-7 of the form factor, so the two directions within that of the smaller area)
+    assert (np.abs(triangle_pair(tb, ta) - g) <= 1e-6 * g + 3e-7 * np.minimum(area_a, area_b)).all()
+    assert np.allclose(triangle_pair(7.0 * ta, 7.0 * tb), 49.0 * g, rtol=1e-9, atol=1e-15)
+    assert (g >= 0).all() and (g <= np.minimum(area_a, area_b) * (1 + 1e-9)).all()
+    far = triangle_pair(ta[:5] * 1e-3, tb[:5] * 1e-3 + [0, 0, 1.0])
+    ca, cb = ta[:5].mean(axis=1) * 1e-3, tb[:5].mean(axis=1) * 1e-3 + [0, 0, 1.0]
+    d = cb - ca
+    r2 = (d * d).sum(axis=1)
+    point = area_a[:5] * 1e-6 * area_b[:5] * 1e-6 * d[:, 2] ** 2 / (np.pi * r2 * r2)
+    assert np.allclose(far, point, rtol=1e-4)
