@@ -192,7 +192,9 @@ def _thin_gaps(h: Hierarchy, a, b, nc, sa, sb, kernel, f16, f_mean, dg0):
              & (np.einsum("nkc,nc->nk", ta - cb[:, None], nb) * sb[nc, None] > tol).all(axis=1))
     exact = np.flatnonzero(thin & front)
     if len(exact):
-        f_mean[nc[exact]] = triangle_pair(ta[exact], tb[exact]) / h.area[a[nc[exact]]]
+        # (a form factor is at most 1 either way; a 1e4:1 sliver under a ceiling is within 3e-10)
+        g = np.minimum(triangle_pair(ta[exact], tb[exact]), np.minimum(h.area[a[nc[exact]]], h.area[b[nc[exact]]]))
+        f_mean[nc[exact]] = g / h.area[a[nc[exact]]]
         dg0[nc[exact]] = EXACT_ERROR * h.area[a[nc[exact]]]
     # (gaps finer than the densest rule can step across keep the 16 points: the Cornell box's
     # lamp 0.1 mm under its ceiling doubled the linking's time for nothing)
