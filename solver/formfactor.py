@@ -240,7 +240,7 @@ def _edge_pair(p0, dp, q0, dq):
         at.append(s)
         near.append(np.linalg.norm(q - p0 - s[:, None] * up, axis=1))
     w = q0 - p0
-    c = np.einsum("mc,mc->m", up, uq)
+    c = cos[live]
     det = 1.0 - c * c
     skew = det > 1e-12
     s_line = np.where(skew, (np.einsum("mc,mc->m", w, up) - c * np.einsum("mc,mc->m", w, uq))
@@ -256,7 +256,7 @@ def _edge_pair(p0, dp, q0, dq):
     if len(plain):  # edges apart by more than a share of their length: even pieces
         cuts = lp[plain, None] * np.linspace(0.0, 1.0, _PLAIN_PIECES + 1)
         out_live[plain] = _outer(cuts, p0[plain], up[plain], q0[plain], uq[plain], lq[plain], c[plain])
-    if len(graded):
+    if len(graded):  # cut geometrically towards where they come close
         g = graded
         cuts = [np.zeros(len(g)), lp[g]]
         for s, d in zip(at, near):
@@ -268,7 +268,7 @@ def _edge_pair(p0, dp, q0, dq):
             cuts.append(s)
         cuts = np.sort(np.clip(np.stack(cuts, 1), 0.0, lp[g, None]), axis=1)  # (M, pieces + 1)
         out_live[g] = _outer(cuts, p0[g], up[g], q0[g], uq[g], lq[g], c[g])
-    out[live] = cos[live] * out_live
+    out[live] = c * out_live
     return out
 
 

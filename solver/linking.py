@@ -196,11 +196,12 @@ def _thin_gaps(h: Hierarchy, a, b, nc, sa, sb, kernel, f16, f_mean, dg0):
         g = np.minimum(triangle_pair(ta[exact], tb[exact]), np.minimum(h.area[a[nc[exact]]], h.area[b[nc[exact]]]))
         f_mean[nc[exact]] = g / h.area[a[nc[exact]]]
         dg0[nc[exact]] = EXACT_ERROR * h.area[a[nc[exact]]]
-    # (gaps finer than the densest rule can step across keep the 16 points: the Cornell box's
-    # lamp 0.1 mm under its ceiling doubled the linking's time for nothing)
-    levels = np.where(thin & ~front & (levels <= GAP_LEVELS + 1), np.minimum(levels, GAP_LEVELS), 0)
+    # the other thin pairs: the dense rule, where it can step across the gap (finer gaps keep the
+    # 16 points; before the exact rule, dense points for the Cornell box's lamp 1 mm under its
+    # ceiling doubled the linking's time)
+    dense = np.where(thin & ~front & (levels <= GAP_LEVELS + 1), np.minimum(levels, GAP_LEVELS), 0)
     for lv in range(3, GAP_LEVELS + 1):
-        sel = np.flatnonzero(levels == lv)
+        sel = np.flatnonzero(dense == lv)
         if not len(sel):
             continue
         tri = ta[sel]
