@@ -11,7 +11,7 @@ from . import lights as lightmod
 from .detector import seen_points, trace_detectors
 from .events import Reporter
 from .gather import PARTS, gather_irradiance
-from .estimate import pick, point_error, relative_rms, solution_part
+from .estimate import pick, point_error, relative_rms, solution_part, work_to_threshold
 from .contact import Split, split_contacts
 from .frame import Frame
 from .hierarchy import QUAD_BARY, Hierarchy, barycentric, triangle_frames
@@ -44,6 +44,12 @@ MIN_GROWTH = 1.2  # a round growing leaves + links less than this has its change
 # shrink (a furnished room at 0.004: 0.67, 0.65, 0.67, 0.55, 0.58, 0.43 % from 4.8k to 302k
 # elements and 100 s; the Cornell box falls ~8 % a round, 0.81-0.85 over two)
 STALL_SHARE = 0.9
+# near that floor the estimate still falls, but far slower than the work grows (the Cornell box
+# with importance: 0.84, 0.68, 0.60 % as the work went 232k, 451k, 972k; at 0.002 it ran on to
+# 1M elements and the 245 s time limit, 0.49 % in view, where the round at 0.68 % had 0.46 %):
+# when the rate from the larger of the two rounds before to this one (estimate ~ work^-slope)
+# says the threshold needs more than SLOW_WORK times the work of the round just done, it stops
+SLOW_WORK = 16.0
 ESCAPE_RAYS = 16
 EMITTER_ESCAPE_RAYS = 1 << 14  # rays per side shared by the emitters by power (at most 1024 per point)
 COARSE_ADMISSIBLE = 2.0  # the coarse solve's admissibility (cluster.ADMISSIBLE for the links kept): 1.9 links a patch
@@ -583,6 +589,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
         scale_prev = None  # (elements, 2 sides, 2) the round before's closure scalings of each leaf side
         point_change = []  # per round: the change it made at the bake points (reported)
         estimates = []  # per round: the estimated error the stopping rule sees
+        works = []  # per round: leaves + links
         bake_in_view = None if in_view is None else in_view[2 * bake_root + bake_side]
         eps = None
         work_before = 0
@@ -633,6 +640,7 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                          f"round {rnd}: {len(h)} elements, {len(links)} links, est. error {est:.3g}")
             # refinement adds leaves (element splits) and links (cluster and element splits)
             work = len(leaves) + len(links)
+            works.append(work)
             grew = work / max(work_before, 1)
             work_before = work
             # a round that grew the work less than MIN_GROWTH changed the solution less than a
@@ -650,6 +658,14 @@ def bake(scene: Scene, points: BakePoints, settings: Settings | None = None, on_
                 rep.warn("refine", f"error threshold {settings.error_threshold:g} not reached: the estimate went "
                                    f"{estimates[-3]:.3g}, {estimates[-2]:.3g} -> {est:.3g} over two rounds (sampling "
                                    "noise, which more rounds do not reduce)")
+                break
+            need = work_to_threshold(estimates[-3:], works[-3:], settings.error_threshold) if rnd >= 3 else 1.0
+            if not cut and need > SLOW_WORK:
+                report.stop_reason = "estimate falls too slowly"
+                rep.warn("refine", f"error threshold {settings.error_threshold:g} not reached: the estimate went "
+                                   f"{estimates[-3]:.3g}, {estimates[-2]:.3g} -> {est:.3g} while the work grew "
+                                   f"{works[-1] / works[-3]:.1f}x; at that rate the threshold needs about "
+                                   f"{min(need, 1e6):.3g}x the work of this round")
                 break
             if rnd == MAX_ROUNDS:
                 report.stop_reason = "round limit reached"

@@ -56,6 +56,24 @@ def solution_part(last_change: float) -> float:
     return SOLUTION_PER_CHANGE * float(last_change)
 
 
+def work_to_threshold(estimates, works, threshold: float) -> float:
+    """How many times the work of the last round the estimate needs to reach the threshold if it
+    keeps falling as it did over these rounds: a power law, estimate ~ work^-slope, from the
+    larger of the rounds before the last (as the stall rule: one noisy round, 1.2 %, 2.7 %,
+    0.98 % in a small room, must not read as a slow fall). 1 when it is there already, inf when
+    it did not fall."""
+    last, w_last = float(estimates[-1]), float(works[-1])
+    if last <= threshold:
+        return 1.0
+    k = int(np.argmax(estimates[:-1]))
+    fell, grew = np.log(estimates[k] / last) if last > 0 else np.inf, np.log(w_last / max(works[k], 1.0))
+    if fell <= 0:
+        return float("inf")
+    if grew <= 0:
+        return 1.0
+    return float(np.exp(np.log(last / threshold) * grew / fell))
+
+
 def point_error(twice_a, twice_b, solution: float, points: int, share=None, written_energy=None) -> dict:
     """twice_a / twice_b (T, 3) the reflected radiance of the re-gathered sample, from the bake
     and from the second gather; solution the solution part; points how many the estimate is for

@@ -94,3 +94,21 @@ def test_noise_part_is_over_the_points_the_camera_sees():
           f"seen {value[seen].mean():.3g}, seen there {seen[over_lamp].any()}")
     assert not seen[over_lamp].any() and value[over_lamp].mean() > 20 * value[seen].mean()
     assert 1 / 7 < noise / spread < 1.0, (noise, spread)
+
+
+def test_work_to_threshold_follows_the_rounds_power_law():
+    """The estimate falling as work^-1/2: reaching a quarter of the last estimate takes 16 times
+    the last round's work; at work^-1/4, 256 times. The rate runs from the larger of the rounds
+    before the last, so a noisy round (a small room's 1.2 %, 2.7 %, 0.98 % over 138, 407 and
+    1055 links + leaves, which then met 0.4 % in one more round) reads as a fast fall, not a slow
+    one. An estimate that rose needs unboundedly much, and one already there nothing more."""
+    from solver.estimate import work_to_threshold
+
+    works = [1e5, 4e5, 1.6e6]
+    half = [0.04, 0.02, 0.01]
+    assert np.isclose(work_to_threshold(half, works, 0.0025), 16.0)
+    quarter = [0.04 * (w / 1e5) ** -0.25 for w in works]
+    assert np.isclose(work_to_threshold(quarter, works, quarter[-1] / 4), 256.0)
+    assert work_to_threshold([0.0118, 0.0267, 0.0098], [138, 407, 1055], 0.004) < 3.0
+    assert work_to_threshold([0.01, 0.012, 0.013], works, 0.001) == float("inf")
+    assert work_to_threshold(half, works, 0.01) == 1.0

@@ -857,3 +857,25 @@ def test_adjoint_identity_with_a_nearly_black_surface(rho_lamp):
     r = bake(s, centroid_points(s), Settings(error_threshold=0.02))
     assert r.report["importance"]
     assert r.report["detector_response"]["relative_difference"] < 1e-6
+
+
+def test_refinement_stops_when_its_estimate_falls_too_slowly(monkeypatch):
+    """From the fourth round, when the last three rounds' rate (estimate ~ work^-slope) says the
+    threshold needs more than SLOW_WORK times the work of the round just done, the bake stops,
+    says why and warns with the rate. With SLOW_WORK 1 any falling estimate short of the
+    threshold stops at the fourth round."""
+    import sys
+
+    from solver.estimate import work_to_threshold
+
+    monkeypatch.setattr(sys.modules["solver.bake"], "SLOW_WORK", 1.0)
+    s = lit_room(n=2).scene()
+    events = []
+    r = bake(s, centroid_points(s), Settings(use_importance=False, error_threshold=1e-9), on_event=events.append)
+    its = r.report["iterations"]
+    assert r.report["stop_reason"] == "estimate falls too slowly"
+    assert len(its) == 4
+    est = [i["estimated_error"] for i in its[1:]]
+    work = [i["leaves"] + i["links"] for i in its[1:]]
+    assert work_to_threshold(est, work, 1e-9) > 1.0
+    assert any(e.kind == "WARN" and "not reached" in e.message and "the work" in e.message for e in events)
