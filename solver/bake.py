@@ -264,6 +264,23 @@ def _same_points(where, tri_ids, normals, pos, tri, nrm, diagonal, tol=1e-4):
     return np.where((same >= 0) & close & facing, same, -1)
 
 
+def _reusable(where, tri_ids, normals, places, pos, tri, nrm, gathered_at, caster):
+    """(Q,) for each partner place (where, on triangle tri_ids, side normal normals, sampled at
+    places) the bake point (pos, tri, nrm, sampled at gathered_at) that stands for it, or -1:
+    one on the same triangle side (a wall's own corner at a floor's corner), or on another
+    triangle of its plane whose sample place its own sees (the floor's fan around a vertex at a
+    wall's foot, where a Blender corner lies on one triangle of its face; not the floor under a
+    block beside it). 212 of the Cornell box's 657 partners gathered anew were the latter."""
+    same = _same_points(where, tri_ids, normals, pos, tri, nrm, caster.diagonal)
+    other = np.flatnonzero(same < 0)
+    alike = _same_points(where[other], np.zeros(len(other), np.int64), normals[other], pos,
+                         np.zeros(len(pos), np.int64), nrm, caster.diagonal)
+    found = np.flatnonzero(alike >= 0)
+    sees = caster.visible(places[other[found]], gathered_at[alike[found]])
+    same[other[found[sees]]] = alike[found[sees]]
+    return same
+
+
 def _face_ends(v, tris):
     """(T, 3) bool: edge k of each triangle (opposite corner k) is not shared with a coplanar
     triangle facing the same way: the face ends there (a room's corner, an object's rim)."""
@@ -980,18 +997,17 @@ def _reconstruct(points, tris_all, v, to_kept, rho_all, emit_all, face_ends, h, 
         def partners(where, inside, element, side):
             tri_ids = kept_to_all[h.root[element]]
             n_q = h.normal[element] * (1.0 - 2.0 * side)[:, None]
-            # a partner at a point just gathered (the wall's own corner at a floor's corner) reuses
-            # that point's value and touches instead of gathering again
-            same = _same_points(where, tri_ids, n_q, pos[ids], tri[ids], nrm[ids], caster.diagonal)
+            # the partner's own sample place: just inside its triangle, toward `inside`
+            span = np.linalg.norm(inside - where, axis=1, keepdims=True)
+            w = where + (inside - where) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
+            q = _nudge(w, tri_ids, np.ones(len(w), bool), v, tris_all, face_ends, caster) + n_q * caster.offset
+            # a partner at a point just gathered reuses that point's value and touches instead of
+            # gathering again
+            same = _reusable(where, tri_ids, n_q, q, pos[ids], tri[ids], nrm[ids], p[ids], caster)
             reuse, fresh = np.flatnonzero(same >= 0), np.flatnonzero(same < 0)
-            q = p[ids][np.maximum(same, 0)]
+            q[reuse] = p[ids][same[reuse]]
             n_q[reuse] = nrm[ids][same[reuse]]
             q_e = e[np.maximum(same, 0)].copy()
-            w = where[fresh]
-            span = np.linalg.norm(inside[fresh] - w, axis=1, keepdims=True)
-            w = w + (inside[fresh] - w) * np.minimum(1e-5 * caster.diagonal / np.maximum(span, 1e-300), 0.5)
-            q[fresh] = _nudge(w, tri_ids[fresh], np.ones(len(w), bool), v, tris_all, face_ends,
-                              caster) + n_q[fresh] * caster.offset
             q_found = []
             q_e[fresh] = gathered(q[fresh], n_q[fresh], gen, None, q_found)
             q_touch = corners.Touch.join(q_found, channels)

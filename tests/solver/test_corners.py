@@ -147,3 +147,36 @@ def test_a_partner_at_a_gathered_point_reuses_it():
     np.testing.assert_array_equal(got.point, [5, 5, 7, 8, 8])
     np.testing.assert_array_equal(got.element, [10, 12, 11, 10, 12])
     np.testing.assert_allclose(got.weight, [0.1, 0.3, 0.2, 0.1, 0.3])
+
+
+def test_a_partner_reuses_a_point_of_its_plane_that_its_place_sees():
+    """A Blender corner lies on one triangle of its face, so a partner on the floor's other
+    triangle at that vertex has no point of its own triangle there: it reuses the floor's point
+    when the two sample places see each other, and not across a block's wall standing between
+    them (the floor beside the block and under it bake apart), nor facing the other way."""
+    from solver.bake import _reusable
+    from solver.visibility import RayCaster
+
+    floor = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    wall = [[0.4, 0.3, 0], [0.4, 0.7, 0], [0.4, 0.7, 0.2], [0.4, 0.3, 0.2]]  # a block's side, x = 0.4
+    v = np.array(floor + wall, dtype=np.float64)
+    tris = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    caster = RayCaster(v, tris, 1)
+    up = np.array([0.0, 0.0, 1.0])
+    lift = np.array([0.0, 0.0, 1e-4])
+    # bake points: the floor's corner at the origin (on triangle 0), a floor point under the
+    # block at its wall's foot (triangle 1), and one on triangle 1 at (0.2, 0.6)
+    pos = np.array([[0.0, 0.0, 0.0], [0.4, 0.5, 0.0], [0.2, 0.6, 0.0]])
+    tri = np.array([0, 1, 1])
+    nrm = np.tile(up, (3, 1))
+    gathered_at = pos + [[0.004, 0.002, 0], [0.41, 0.5, 0], [0.2, 0.6, 0]] - pos + lift
+    # partners: at the origin on triangle 1 (the same place, the other triangle of the plane);
+    # at the wall's foot beside the block (sampled at x = 0.39); at the origin facing down;
+    # at (0.2, 0.6) on triangle 1 itself
+    where = np.array([[0.0, 0.0, 0.0], [0.4, 0.5, 0.0], [0.0, 0.0, 0.0], [0.2, 0.6, 0.0]])
+    tri_q = np.array([1, 0, 1, 1])
+    n_q = np.array([up, up, -up, up])
+    places = np.array([[0.002, 0.004, 0], [0.39, 0.5, 0], [0.002, 0.004, 0], [0.2, 0.6, 0]]) + lift
+    same = _reusable(where, tri_q, n_q, places, pos, tri, nrm, gathered_at, caster)
+    caster.close()
+    np.testing.assert_array_equal(same, [0, -1, -1, 2])
