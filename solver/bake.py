@@ -270,15 +270,23 @@ def _reusable(where, tri_ids, normals, places, pos, tri, nrm, gathered_at, caste
     one on the same triangle side (a wall's own corner at a floor's corner), or on another
     triangle of its plane whose sample place its own sees (the floor's fan around a vertex at a
     wall's foot, where a Blender corner lies on one triangle of its face; not the floor under a
-    block beside it). 212 of the Cornell box's 657 partners gathered anew were the latter."""
+    block beside it). 304 of the Cornell box's 657 partners gathered anew were the latter."""
     same = _same_points(where, tri_ids, normals, pos, tri, nrm, caster.diagonal)
     other = np.flatnonzero(same < 0)
-    alike = _same_points(where[other], np.zeros(len(other), np.int64), normals[other], pos,
-                         np.zeros(len(pos), np.int64), nrm, caster.diagonal)
+    # in place of the triangle, the direction it faces (the wall's and the floor's corners at a
+    # vertex are then apart)
+    alike = _same_points(where[other], _direction_key(normals[other]), normals[other], pos, _direction_key(nrm), nrm,
+                         caster.diagonal)
     found = np.flatnonzero(alike >= 0)
     sees = caster.visible(places[other[found]], gathered_at[alike[found]])
     same[other[found[sees]]] = alike[found[sees]]
     return same
+
+
+def _direction_key(normals):
+    """(N,) int64 naming each unit normal's direction to about a hundredth."""
+    q = np.round(np.asarray(normals) * 100.0).astype(np.int64) + 128
+    return (q[:, 0] * 256 + q[:, 1]) * 256 + q[:, 2]
 
 
 def _face_ends(v, tris):
