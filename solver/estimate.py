@@ -66,7 +66,7 @@ def work_to_threshold(estimates, works, threshold: float) -> float:
     if last <= threshold:
         return 1.0
     k = int(np.argmax(estimates[:-1]))
-    fell, grew = np.log(estimates[k] / last) if last > 0 else np.inf, np.log(w_last / max(works[k], 1.0))
+    fell, grew = np.log(estimates[k] / last), np.log(w_last / max(works[k], 1.0))
     if fell <= 0:
         return float("inf")
     if grew <= 0:
