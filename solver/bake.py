@@ -249,19 +249,25 @@ def _nudge(pos, tri, on, v, tris_all, face_ends, caster):
 
 def _same_points(where, tri_ids, normals, pos, tri, nrm, diagonal, tol=1e-4):
     """(Q,) for each partner place (where, on triangle tri_ids, side normal normals) the bake
-    point (pos, tri, nrm) at the same place on the same triangle side (within tol x diagonal), or -1."""
+    point (pos, tri, nrm) at the same place on the same triangle side (within tol x diagonal), or -1.
+    Places are matched in cells of 10 tol; a pair that a cell's face parts is found in the cells
+    shifted by half of one (of the Cornell box's partners with a point of their plane at their
+    place, a quarter were parted so)."""
     grid = 10.0 * tol * diagonal
-    keys = np.concatenate([np.column_stack([tri, np.floor(pos / grid)]),
-                           np.column_stack([tri_ids, np.floor(where / grid)])]).astype(np.int64)
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    point_of = np.full(inverse.max(initial=-1) + 1, -1)
-    point_of[inverse[:len(pos)]] = np.arange(len(pos))
-    same = point_of[inverse[len(pos):]]
-    k = np.maximum(same, 0)
-    close = np.linalg.norm(pos[k] - where, axis=1) < tol * diagonal
-    facing = np.einsum("nc,nc->n", nrm[k], normals) > 0.999
-    return np.where((same >= 0) & close & facing, same, -1)
+    same = np.full(len(where), -1)
+    for shift in (0.0, 0.5):
+        keys = np.concatenate([np.column_stack([tri, np.floor(pos / grid + shift)]),
+                               np.column_stack([tri_ids, np.floor(where / grid + shift)])]).astype(np.int64)
+        _, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        point_of = np.full(inverse.max(initial=-1) + 1, -1)
+        point_of[inverse[:len(pos)]] = np.arange(len(pos))
+        found = point_of[inverse[len(pos):]]
+        k = np.maximum(found, 0)
+        close = np.linalg.norm(pos[k] - where, axis=1) < tol * diagonal
+        facing = np.einsum("nc,nc->n", nrm[k], normals) > 0.999
+        same = np.where((same < 0) & (found >= 0) & close & facing, found, same)
+    return same
 
 
 def _reusable(where, tri_ids, normals, places, pos, tri, nrm, gathered_at, caster):
@@ -270,22 +276,27 @@ def _reusable(where, tri_ids, normals, places, pos, tri, nrm, gathered_at, caste
     one on the same triangle side (a wall's own corner at a floor's corner), or on another
     triangle of its plane whose sample place its own sees (the floor's fan around a vertex at a
     wall's foot, where a Blender corner lies on one triangle of its face; not the floor under a
-    block beside it). 304 of the Cornell box's 657 partners gathered anew were the latter."""
+    block beside it). 373 of the Cornell box's 657 partners gathered anew were the latter."""
     same = _same_points(where, tri_ids, normals, pos, tri, nrm, caster.diagonal)
-    other = np.flatnonzero(same < 0)
     # in place of the triangle, the direction it faces (the wall's and the floor's corners at a
-    # vertex are then apart)
-    alike = _same_points(where[other], _direction_key(normals[other]), normals[other], pos, _direction_key(nrm), nrm,
-                         caster.diagonal)
-    found = np.flatnonzero(alike >= 0)
-    sees = caster.visible(places[other[found]], gathered_at[alike[found]])
-    same[other[found[sees]]] = alike[found[sees]]
+    # vertex are then apart); where two points of one direction share a place (the floor's
+    # corners under a block and beside it), _same_points offers the last: the reversed order
+    # offers the other
+    for order, shift in ((np.arange(len(pos)), 0.0), (np.arange(len(pos))[::-1], 0.5)):
+        key_q, key_p = _direction_key(normals, shift), _direction_key(nrm, shift)
+        other = np.flatnonzero(same < 0)
+        alike = _same_points(where[other], key_q[other], normals[other], pos[order], key_p[order], nrm[order],
+                             caster.diagonal)
+        found = np.flatnonzero(alike >= 0)
+        offered = order[alike[found]]
+        sees = caster.visible(places[other[found]], gathered_at[offered])
+        same[other[found[sees]]] = offered[sees]
     return same
 
 
-def _direction_key(normals):
-    """(N,) int64 naming each unit normal's direction to about a hundredth."""
-    q = np.round(np.asarray(normals) * 100.0).astype(np.int64) + 128
+def _direction_key(normals, shift=0.0):
+    """(N,) int64 naming each unit normal's direction to a hundredth (bins moved by shift of one)."""
+    q = np.floor(np.asarray(normals) * 100.0 + shift).astype(np.int64) + 128
     return (q[:, 0] * 256 + q[:, 1]) * 256 + q[:, 2]
 
 

@@ -180,3 +180,15 @@ def test_a_partner_reuses_a_point_of_its_plane_that_its_place_sees():
     same = _reusable(where, tri_q, n_q, places, pos, tri, nrm, gathered_at, caster)
     caster.close()
     np.testing.assert_array_equal(same, [0, -1, -1, 2])
+
+
+def test_a_partner_across_a_cells_face_is_found():
+    """Places are matched in cells of 10 tol: a partner 2e-6 from a bake point but across a
+    cell's face is found all the same (in the cells shifted by half of one)."""
+    from solver.bake import _same_points
+
+    up = np.array([[0.0, 0.0, 1.0]])
+    pos = np.array([[1e-3 - 1e-6, 0.5, 0.0]])
+    where = np.array([[1e-3 + 1e-6, 0.5, 0.0], [1e-3 + 2e-4, 0.5, 0.0]])  # across the face; too far
+    same = _same_points(where, np.array([3, 3]), np.repeat(up, 2, 0), pos, np.array([3]), up, diagonal=1.0)
+    np.testing.assert_array_equal(same, [0, -1])
