@@ -279,9 +279,10 @@ def _reusable(where, tri_ids, normals, places, pos, tri, nrm, gathered_at, caste
     block beside it). 373 of the Cornell box's 657 partners gathered anew were the latter."""
     same = _same_points(where, tri_ids, normals, pos, tri, nrm, caster.diagonal)
     # in place of the triangle, the direction it faces (the wall's and the floor's corners at a
-    # vertex are then apart); where two points of one direction share a place (the floor's
-    # corners under a block and beside it), _same_points offers the last: the reversed order
-    # offers the other
+    # vertex are then apart). A second pass catches what the first cannot: where two points of
+    # one direction share a place (the floor's corners under a block and beside it) _same_points
+    # offers the last, so the reversed order offers the other; and a normal on a bin's edge
+    # falls inside the bins shifted by half of one
     for order, shift in ((np.arange(len(pos)), 0.0), (np.arange(len(pos))[::-1], 0.5)):
         key_q, key_p = _direction_key(normals, shift), _direction_key(nrm, shift)
         other = np.flatnonzero(same < 0)
