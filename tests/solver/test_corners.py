@@ -169,7 +169,7 @@ def test_a_partner_reuses_a_point_of_its_plane_that_its_place_sees():
     pos = np.array([[0.0, 0.0, 0.0], [0.4, 0.5, 0.0], [0.2, 0.6, 0.0]])
     tri = np.array([0, 1, 1])
     nrm = np.tile(up, (3, 1))
-    gathered_at = pos + [[0.004, 0.002, 0], [0.41, 0.5, 0], [0.2, 0.6, 0]] - pos + lift
+    gathered_at = np.array([[0.004, 0.002, 0], [0.41, 0.5, 0], [0.2, 0.6, 0]]) + lift  # their sample places
     # partners: at the origin on triangle 1 (the same place, the other triangle of the plane);
     # at the wall's foot beside the block (sampled at x = 0.39); at the origin facing down;
     # at (0.2, 0.6) on triangle 1 itself
